@@ -1,0 +1,45 @@
+//! The observation, action and expert-state layout of the policy contract (CONTRACTS section 2).
+//!
+//! These sizes are the public interface between training, export and the runtime: the ONNX
+//! policy's inputs are `proprio` (`PROPRIO_DIM`) and `height_scan` (`SCAN_LEN`), its output
+//! `action` (`NUM_ACTIONS`).
+
+/// Number of policy joints (legs 12, arms 14; the head is held by the runtime).
+pub const NUM_ACTIONS: usize = 26;
+/// Number of motors on the wire: the policy joints plus the two head joints.
+pub const NUM_MOTORS: usize = 28;
+/// One actor frame `o_t`: base angular velocity (3), projected gravity (3), `q - q0`,
+/// `qdot` and the previous action (26 each).
+pub const ACTOR_FRAME_DIM: usize = 3 + 3 + 3 * NUM_ACTIONS;
+/// Frames in the actor's history `O_t`, oldest first.
+pub const HISTORY_LEN: usize = 5;
+/// The flattened history `O_t`.
+pub const HISTORY_DIM: usize = HISTORY_LEN * ACTOR_FRAME_DIM;
+/// The velocity command `c_t = [v_x, v_y, w_z]`.
+pub const COMMAND_DIM: usize = 3;
+/// The policy's `proprio` input: `[O_t, c_t]`.
+pub const PROPRIO_DIM: usize = HISTORY_DIM + COMMAND_DIM;
+/// Height-scan points along x (forward).
+pub const SCAN_NX: usize = 9;
+/// Height-scan points along y (left).
+pub const SCAN_NY: usize = 7;
+/// The flattened height scan, row-major with x first.
+pub const SCAN_LEN: usize = SCAN_NX * SCAN_NY;
+/// End effectors in the expert state: left sole, right sole, left hand, right hand.
+pub const NUM_END_EFFECTORS: usize = 4;
+/// The expert state `s_t = [q, qdot, p_ee]`.
+pub const EXPERT_STATE_DIM: usize = 2 * NUM_ACTIONS + 3 * NUM_END_EFFECTORS;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_match_the_contract() {
+        assert_eq!(ACTOR_FRAME_DIM, 84);
+        assert_eq!(HISTORY_DIM, 420);
+        assert_eq!(PROPRIO_DIM, 423);
+        assert_eq!(SCAN_LEN, 63);
+        assert_eq!(EXPERT_STATE_DIM, 64);
+    }
+}

@@ -1,0 +1,1 @@
+//! Point clouds to elevation maps, NaN filling and height-scan patches (being written).

@@ -1,0 +1,39 @@
+//! The exception hierarchy: one `TgmpError` base, one subclass per Rust error family.
+
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+
+create_exception!(
+    _tgmp,
+    TgmpError,
+    PyException,
+    "Base class of every error raised by tgmp's Rust code."
+);
+create_exception!(
+    _tgmp,
+    UrdfError,
+    TgmpError,
+    "A URDF file or robot description is malformed."
+);
+create_exception!(
+    _tgmp,
+    TerrainError,
+    TgmpError,
+    "A terrain description or its parameters are invalid."
+);
+create_exception!(
+    _tgmp,
+    PerceptionError,
+    TgmpError,
+    "A point cloud, sensor pose or elevation-map input is invalid."
+);
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("TgmpError", py.get_type::<TgmpError>())?;
+    m.add("UrdfError", py.get_type::<UrdfError>())?;
+    m.add("TerrainError", py.get_type::<TerrainError>())?;
+    m.add("PerceptionError", py.get_type::<PerceptionError>())?;
+    Ok(())
+}

@@ -1,0 +1,3 @@
+//! The tgmp control loop (being written).
+
+fn main() {}
