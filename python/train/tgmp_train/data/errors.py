@@ -1,0 +1,35 @@
+"""The motion-data exception hierarchy: one ``MotionError`` base, one subclass per kind of bad input."""
+
+from __future__ import annotations
+
+
+class MotionError(Exception):
+    """Base class of every error raised while reading, checking or converting motion data."""
+
+
+class MotionFormatError(MotionError):
+    """A file is not in the format its reader expects (bad header, wrong column count, missing key)."""
+
+
+class EmptyMotionError(MotionError):
+    """A file or array holds no frames."""
+
+
+class FrameRateError(MotionError):
+    """The frame rate is missing, zero, negative or not finite."""
+
+
+class NonFiniteFrameError(MotionError):
+    """A frame holds NaN or infinite values."""
+
+
+class WrongRobotError(MotionError):
+    """The motion belongs to another robot: wrong joint count or joint names."""
+
+
+class UnsafePickleError(MotionError):
+    """A pickle asks to build an object outside the small set a motion file needs."""
+
+
+class DatasetError(MotionError):
+    """A state-terrain dataset file is malformed or inconsistent with its schema."""
