@@ -1,0 +1,177 @@
+"""Batched physics backends: N robots advanced by one policy step in one call.
+
+`PhysicsBackend` is the interface the environment uses; `MujocoRolloutBackend` implements it on
+the CPU with `mujoco.rollout`, whose C++ thread pool steps the N states of one single-robot scene
+model (see `scene.py`) without a Python loop over robots. Each robot refers to one of a few copies
+of the model that carry its domain-randomised mass, centre of mass and friction.
+
+One policy step is `decimation` physics steps with an open-loop control per physics step: the PD
+targets of the 26 policy joints (+ 2 head joints) and the external wrench on every body
+(`xfrc_applied`, used for pushes). Action delay is expressed in that control sequence: the first
+`delay` physics steps still hold the previous targets.
+
+MuJoCo Warp plan (GPU, thousands of robots): `mujoco-warp` puts the same compiled `MjModel` on the
+GPU (`mjw.put_model`) and a batch of `nworld` data (`mjw.put_data(..., nworld=N)`); per-world model
+fields (`body_mass`, `body_ipos`, `geom_friction`) are batched by expanding their leading axis, which
+replaces the model variants here. A `MujocoWarpBackend` implements the same four members:
+`set_state` writes `qpos`/`qvel` of the reset worlds, `step` writes `ctrl` and `xfrc_applied` and
+calls `mjw.step` `decimation` times inside one captured CUDA graph, and `qpos`/`qvel`/`sensordata`
+are zero-copy torch views of the warp arrays (`wp.to_torch`). The environment code above the backend
+is unchanged; its numpy arithmetic moves to torch on the same device (the tgmp geometry calls
+stay on the CPU and take the base/foot poses, 3N + 2N x 9 x 7 rays per step).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Protocol
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
+
+
+class PhysicsBackend(Protocol):
+    """What the environment needs from a batched simulator.
+
+    Attributes:
+        num_envs: N, the number of robots.
+        decimation: Physics steps per `step` call.
+        qpos: (N, nq) positions after the last step.
+        qvel: (N, nv) velocities after the last step.
+        sensordata: (N, decimation, nsensordata) sensor values after each physics step of the last call.
+    """
+
+    num_envs: int
+    decimation: int
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sensordata: np.ndarray
+
+    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Overwrite the state of robots `ids` ((K,) ints) with qpos (K, nq), qvel (K, nv); zero time."""
+        ...
+
+    def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
+        """Let robots `ids` ((K,)) use model variants `variants` ((K,) ints)."""
+        ...
+
+    def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
+        """Advance every robot by `decimation` physics steps.
+
+        Args:
+            ctrl: (N, decimation, nu) actuator controls (PD position targets) per physics step.
+            xfrc: (N, decimation, nbody, 6) external force and torque on each body, world frame.
+        """
+        ...
+
+
+class MujocoRolloutBackend:
+    """CPU physics: N states of one model family stepped by `mujoco.rollout` on a thread pool.
+
+    Args:
+        models: Model variants (same size signature: copies of one scene with other parameters).
+        decimation: Physics steps per `step`.
+        num_envs: N.
+        nthread: Pool threads; 0 uses every CPU core.
+    """
+
+    def __init__(self, models: list[mujoco.MjModel], decimation: int, num_envs: int, nthread: int = 0):
+        if not models:
+            raise ValueError("MujocoRolloutBackend needs at least one model")
+        if decimation < 1:
+            raise ValueError(f"decimation must be >= 1, got {decimation}")
+        self.models = models
+        self.num_envs = num_envs
+        self.decimation = decimation
+        base = models[0]
+        self._nq, self._nv, self._nu, self._nbody = base.nq, base.nv, base.nu, base.nbody
+        nthread = nthread or (os.cpu_count() or 1)
+        self._pool = rollout.Rollout(nthread=nthread)
+        self._datas = [mujoco.MjData(base) for _ in range(nthread)]
+        self._scratch = mujoco.MjData(base)
+        self._models = np.empty(len(models), dtype=object)
+        self._models[:] = models
+        self._model_list = [base] * num_envs
+        nstate = mujoco.mj_stateSize(base, _STATE_SPEC)
+        scratch = mujoco.MjData(base)
+        initial = np.empty(nstate)
+        mujoco.mj_getState(base, scratch, initial, _STATE_SPEC)
+        self.state = np.tile(initial, (num_envs, 1))
+        self._out_state = np.empty((num_envs, decimation, nstate))
+        self.sensordata = np.zeros((num_envs, decimation, base.nsensordata))
+        self._control = np.zeros((num_envs, decimation, self._nu + 6 * self._nbody))
+        # Offsets of qpos / qvel inside a FULLPHYSICS state vector: [time, qpos, qvel, act, ...].
+        self._qpos_slice = slice(1, 1 + self._nq)
+        self._qvel_slice = slice(1 + self._nq, 1 + self._nq + self._nv)
+
+    @property
+    def robot_models(self) -> list[mujoco.MjModel]:
+        """(N,) the model variant each robot is stepped with."""
+        return self._model_list
+
+    @property
+    def nthread(self) -> int:
+        """Threads of the rollout pool."""
+        return len(self._datas)
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(N, nq) positions (a view into the state array)."""
+        return self.state[:, self._qpos_slice]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(N, nv) velocities (a view into the state array)."""
+        return self.state[:, self._qvel_slice]
+
+    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Overwrite the state of robots `ids` with qpos (K, nq), qvel (K, nv); zero time and activations."""
+        self.state[ids] = 0.0
+        self.state[ids, self._qpos_slice] = qpos
+        self.state[ids, self._qvel_slice] = qvel
+
+    def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
+        """Let robots `ids` use model variants `variants`."""
+        chosen = np.empty(self.num_envs, dtype=object)
+        chosen[:] = self._model_list
+        chosen[ids] = self._models[variants]
+        self._model_list = chosen.tolist()
+
+    def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
+        """Recompute the sensors of robots `ids` at their state (`mj_forward` with `ctrl`, no pushes).
+
+        This loops over `ids` in Python: it runs for reset or placed robots only, never in `step`.
+        """
+        data = self._scratch
+        for k, i in enumerate(np.asarray(ids).tolist()):
+            model = self._model_list[i]
+            mujoco.mj_setState(model, data, self.state[i], _STATE_SPEC)
+            data.ctrl[:] = ctrl[k]
+            data.xfrc_applied[:] = 0.0
+            mujoco.mj_forward(model, data)
+            self.sensordata[i, :] = data.sensordata
+
+    def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
+        """Advance every robot by `decimation` physics steps (see `PhysicsBackend.step`)."""
+        self._control[:, :, : self._nu] = ctrl
+        self._control[:, :, self._nu :] = xfrc.reshape(self.num_envs, self.decimation, -1)
+        self._pool.rollout(
+            self._model_list,
+            self._datas,
+            self.state,
+            self._control,
+            control_spec=_CONTROL_SPEC,
+            skip_checks=True,
+            nstep=self.decimation,
+            state=self._out_state,
+            sensordata=self.sensordata,
+        )
+        self.state[:] = self._out_state[:, -1]
+
+    def close(self) -> None:
+        """Stop the thread pool."""
+        self._pool.close()

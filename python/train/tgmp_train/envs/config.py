@@ -1,0 +1,407 @@
+"""Configuration of the Kuavo training environment: one dataclass per concern, tyro-parsable.
+
+Every field carries its unit and meaning in the docstring under it. `EnvConfig.from_dict` builds a
+config from nested mappings (a TOML/JSON file, a sweep) and rejects unknown keys, so a typo is an
+error rather than a silent default. The defaults are the paper's settings where the paper gives one
+(reward weights, terrain levels, 50 Hz policy) and otherwise documented engineering choices.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+#: Repository root (python/train/tgmp_train/envs/config.py -> four levels up).
+REPO_ROOT = Path(__file__).resolve().parents[4]
+
+#: The project's robot description (CONTRACTS section 1).
+DEFAULT_URDF = REPO_ROOT / "assets" / "robots" / "kuavo_s45" / "kuavo_s45.urdf"
+
+#: Policy joints in policy order (CONTRACTS section 1).
+POLICY_JOINTS: tuple[str, ...] = (
+    *(f"leg_l{i}_joint" for i in range(1, 7)),
+    *(f"leg_r{i}_joint" for i in range(1, 7)),
+    *(f"zarm_l{i}_joint" for i in range(1, 8)),
+    *(f"zarm_r{i}_joint" for i in range(1, 8)),
+)
+
+#: Head joints: in the model, held at 0 by a stiff PD (not policy-controlled).
+HEAD_JOINTS: tuple[str, ...] = ("zhead_1_joint", "zhead_2_joint")
+
+NUM_ACTIONS = len(POLICY_JOINTS)
+
+# Per-leg (hip roll, hip yaw, hip pitch, knee, ankle pitch, ankle roll) and per-arm (7) figures.
+_LEG_Q0 = (0.0, 0.0, -0.28, 0.62, -0.34, 0.0)
+_ARM_L_Q0 = (0.0, 0.1, 0.0, -0.3, 0.0, 0.0, 0.0)
+_ARM_R_Q0 = (0.0, -0.1, 0.0, -0.3, 0.0, 0.0, 0.0)
+_LEG_KP = (300.0, 200.0, 400.0, 500.0, 400.0, 150.0)
+_LEG_KD = (10.0, 8.0, 10.0, 12.0, 8.0, 6.0)
+_ARM_KP = (40.0, 40.0, 20.0, 20.0, 10.0, 10.0, 10.0)
+_ARM_KD = (3.0, 3.0, 2.0, 2.0, 1.0, 1.0, 1.0)
+_LEG_ARMATURE = (0.12, 0.0508, 0.0508, 0.12, 0.05, 0.05)
+_LEG_DAMPING = (2.0, 0.5, 0.5, 2.0, 1.0, 1.0)
+_LEG_FRICTIONLOSS = (0.05, 0.02, 0.02, 0.05, 0.05, 0.05)
+_ARM_ARMATURE = (0.05,) * 7
+_ARM_DAMPING = (0.2,) * 7
+_ARM_FRICTIONLOSS = (0.02,) * 7
+
+
+def _legs_arms(leg: tuple[float, ...], arm_l: tuple[float, ...], arm_r: tuple[float, ...]) -> list[float]:
+    return [*leg, *leg, *arm_l, *arm_r]
+
+
+@dataclass
+class RobotConfig:
+    """The robot model, its standing pose and its joint-space PD controller."""
+
+    urdf: Path = DEFAULT_URDF
+    """URDF of the robot; its base link gets a free joint, its joints get PD position actuators."""
+    base_link: str = "base_link"
+    """Name of the floating-base link."""
+    foot_links: tuple[str, str] = ("leg_l6_link", "leg_r6_link")
+    """Left and right foot links (ankle-roll links); their contacts are allowed, all others terminate."""
+    sole_center: tuple[float, float, float] = (0.048838, 0.0, -0.0595)
+    """Sole centre in the foot link frame, m (tgmp-core `kuavo::SOLE_CENTER`)."""
+    q0: list[float] = field(default_factory=lambda: _legs_arms(_LEG_Q0, _ARM_L_Q0, _ARM_R_Q0))
+    """Default pose of the 26 policy joints, rad (tgmp-core `kuavo::DEFAULT_Q0`)."""
+    base_height: float = 0.852
+    """Base height above the sole plane at q0 with flat feet, m (tgmp-core `kuavo::DEFAULT_BASE_HEIGHT`)."""
+    spawn_clearance: float = 0.01
+    """Extra height above the terrain at which robots are spawned, m."""
+    kp: list[float] = field(default_factory=lambda: _legs_arms(_LEG_KP, _ARM_KP, _ARM_KP))
+    """PD stiffness of the 26 policy joints, Nm/rad. The legs are much stiffer than Leju's Kuavo 5 RL
+    gains ([60, 60, 80, 95, 55, 55]) so that the robot stands at q0 under zero action with PD alone:
+    each ankle pitch must exceed half of m g h (~51.7 kg x 9.81 x 0.86 m / 2 ~ 220 Nm/rad) or the
+    robot tips about the ankles, and knees below ~500 Nm/rad sag until the CoM leaves the soles
+    (measured: knee 400 falls within 3.3 s, 500 stands for 10 s; tested in test_env.py)."""
+    kd: list[float] = field(default_factory=lambda: _legs_arms(_LEG_KD, _ARM_KD, _ARM_KD))
+    """PD damping of the 26 policy joints, Nm s/rad."""
+    head_kp: float = 20.0
+    """PD stiffness holding both head joints at 0, Nm/rad."""
+    head_kd: float = 1.0
+    """PD damping of the head joints, Nm s/rad."""
+    action_scale: float = 0.25
+    """Joint targets are q* = q0 + action_scale * a, rad per unit action."""
+    armature: list[float] = field(
+        default_factory=lambda: _legs_arms(_LEG_ARMATURE, _ARM_ARMATURE, _ARM_ARMATURE)
+    )
+    """Reflected rotor inertia of each policy joint, kg m^2 (FACTS.md)."""
+    damping: list[float] = field(default_factory=lambda: _legs_arms(_LEG_DAMPING, _ARM_DAMPING, _ARM_DAMPING))
+    """Passive viscous joint damping, Nm s/rad (FACTS.md)."""
+    frictionloss: list[float] = field(
+        default_factory=lambda: _legs_arms(_LEG_FRICTIONLOSS, _ARM_FRICTIONLOSS, _ARM_FRICTIONLOSS)
+    )
+    """Dry joint friction, Nm (FACTS.md)."""
+    self_collision: bool = False
+    """Whether robot links collide with each other (terrain contacts are always on)."""
+
+
+@dataclass
+class SimConfig:
+    """Physics integration and the batched stepping backend."""
+
+    timestep: float = 0.005
+    """Physics step, s."""
+    decimation: int = 4
+    """Physics steps per policy step (0.005 s x 4 = 20 ms: the policy runs at 50 Hz)."""
+    nthread: int = 0
+    """Threads of the rollout pool; 0 uses every CPU core."""
+    integrator: str = "implicitfast"
+    """MuJoCo integrator (`euler`, `implicit`, `implicitfast`, `rk4`)."""
+    iterations: int = 10
+    """Constraint solver iterations per physics step."""
+    ls_iterations: int = 10
+    """Line-search iterations of the constraint solver."""
+    max_model_variants: int = 64
+    """Most distinct MjModel copies (domain-randomised mass/friction/CoM); robots share them round-robin."""
+
+
+@dataclass
+class TerrainConfig:
+    """The training terrain: a grid of tiles, rows by difficulty, columns by kind, with a curriculum."""
+
+    kinds: tuple[str, ...] = (
+        "flat",
+        "gap",
+        "beam",
+        "stage",
+        "stairs_up",
+        "stairs_down",
+        "slope_up",
+        "slope_down",
+    )
+    """Terrain kind of each column (CONTRACTS section 4)."""
+    levels: dict[str, list[dict[str, Any]]] = field(
+        default_factory=lambda: {
+            "flat": [{}],
+            "gap": [{"width": w} for w in (0.1, 0.2, 0.3, 0.4)],
+            "beam": [{"width": w} for w in (0.4, 0.3, 0.2)],
+            "stage": [{"height": h} for h in (0.1, 0.2, 0.3)],
+            "stairs_up": [{"step_height": h} for h in (0.05, 0.10, 0.15, 0.20)],
+            "stairs_down": [{"step_height": h} for h in (0.05, 0.10, 0.15, 0.20)],
+            "slope_up": [{"angle": a} for a in (5.0, 10.0, 15.0, 20.0)],
+            "slope_down": [{"angle": a} for a in (5.0, 10.0, 15.0, 20.0)],
+        }
+    )
+    """`tgmp.Terrain.generate` parameters of each difficulty row per kind, easiest first (the paper's
+    training values; slope angles in degrees); a kind with fewer levels repeats its hardest one in
+    the upper rows. Tile size comes from `tile_size`."""
+    num_rows: int = 4
+    """Difficulty rows of the grid."""
+    tile_size: float = 8.0
+    """Tile edge length, m (the paper's 8 m x 8 m evaluation area)."""
+    seed: int = 0
+    """Seed of the terrain generators (same seed -> same geometry)."""
+    curriculum: bool = True
+    """Move a robot a row up when it got far, down when it fell short (at each reset)."""
+    promote_fraction: float = 0.5
+    """Promote when the distance walked exceeds this fraction of the tile length."""
+    demote_fraction: float = 0.5
+    """Demote when the distance walked is below this fraction of the commanded distance."""
+    initial_max_row: int = 0
+    """Highest row a robot may start in."""
+    friction: float = 1.0
+    """Nominal ground friction coefficient (overridden per robot by domain randomisation)."""
+
+
+@dataclass
+class CommandConfig:
+    """Velocity commands c_t = [v_x, v_y, w_z], sampled per robot in the base frame."""
+
+    lin_vel_x: tuple[float, float] = (-0.5, 1.0)
+    """Range of the forward velocity command, m/s."""
+    lin_vel_y: tuple[float, float] = (-0.3, 0.3)
+    """Range of the lateral velocity command, m/s."""
+    ang_vel_z: tuple[float, float] = (-0.8, 0.8)
+    """Range of the yaw-rate command, rad/s."""
+    traverse_speed: tuple[float, float] = (0.4, 0.8)
+    """Forward speed on traversal tiles (all but flat), m/s: the robot walks across the obstacle."""
+    flat_modes: tuple[str, ...] = ("forward", "backward", "turn_left", "turn_right")
+    """Command modes on flat tiles (the paper's flat-ground settings); one is drawn per robot."""
+    heading_gain: float = 1.0
+    """Yaw-rate command per radian of heading error on traversal tiles, 1/s (holds the tile heading)."""
+    resample_time: float = 10.0
+    """Seconds between command resamplings on flat tiles."""
+    standing_fraction: float = 0.0
+    """Fraction of flat-tile commands that are zero (stand still)."""
+
+
+@dataclass
+class DomainRandConfig:
+    """Domain randomisation, drawn per robot (mass, friction, CoM on the robot's model variant)."""
+
+    enabled: bool = True
+    """Master switch; off gives the nominal robot (used by evaluation and tests)."""
+    added_mass: tuple[float, float] = (-2.0, 5.0)
+    """Mass added to the base link, kg."""
+    friction: tuple[float, float] = (0.4, 1.2)
+    """Ground friction coefficient."""
+    com_offset: tuple[float, float] = (-0.03, 0.03)
+    """Offset of the base link's centre of mass along each axis, m."""
+    action_delay_steps: tuple[int, int] = (0, 2)
+    """Action delay in physics steps (inclusive range, at most `decimation`)."""
+    push_interval: float = 8.0
+    """Mean seconds between pushes (exponential waiting times); <= 0 disables pushes."""
+    push_duration: float = 0.2
+    """Duration of one push, s."""
+    push_force: tuple[float, float] = (0.0, 150.0)
+    """Magnitude of the horizontal push force on the base, N."""
+    push_torque: tuple[float, float] = (0.0, 20.0)
+    """Magnitude of the push torque on the base (random axis), Nm."""
+    noise_ang_vel: float = 0.2
+    """Uniform noise half-width on the base angular velocity, rad/s."""
+    noise_gravity: float = 0.05
+    """Uniform noise half-width on the projected gravity."""
+    noise_q: float = 0.01
+    """Uniform noise half-width on joint positions, rad."""
+    noise_qdot: float = 1.5
+    """Uniform noise half-width on joint velocities, rad/s."""
+    noise_height: float = 0.02
+    """Uniform noise half-width on the height scan, m."""
+
+
+@dataclass
+class RewardWeights:
+    """The one table of reward weights (the paper's reward table; foothold terms added)."""
+
+    lin_vel_tracking: float = 5.0
+    """exp(-|v_xy - v_xy^cmd|^2)."""
+    ang_vel_tracking: float = 3.0
+    """exp(-(w_z - w_z^cmd)^2)."""
+    joint_vel: float = -2.0e-3
+    """|qdot|^2."""
+    joint_acc: float = -2.5e-7
+    """|qddot|^2."""
+    joint_torque: float = -1.0e-5
+    """|tau|^2."""
+    joint_power: float = -2.0e-5
+    """|tau . qdot|."""
+    action_rate: float = -0.005
+    """|a_t - a_{t-1}|^2."""
+    action_smoothness: float = -0.01
+    """|(a_t - a_{t-1}) - (a_{t-1} - a_{t-2})|^2."""
+    joint_limit: float = -1.0
+    """sum_j max(0, q - q_max) + max(0, q_min - q)."""
+    feet_slide: float = -0.1
+    """sum_feet |v_xy^foot|^2 * 1[contact]."""
+    contact_force: float = -0.001
+    """sum_feet max(0, |f| - f_threshold)."""
+    termination: float = -200.0
+    """1[reset by a termination, not a time-out]."""
+    foothold_toe: float = 1.0
+    """r_toe = -max(0, ((d_toe_thr - d_toe) / d_toe_thr)^3), summed over feet (already negative)."""
+    foothold_sole: float = 1.0
+    """r_sole = -clip(d_sole - d_sole_thr, 0, 1) * contact, summed over feet (already negative)."""
+
+
+@dataclass
+class RewardConfig:
+    """Reward weights and the parameters inside the terms."""
+
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    """Weight of each `reward_<name>` term."""
+    scale_by_dt: bool = True
+    """Multiply every weighted term by the policy step (Isaac Lab's reward-manager convention)."""
+    tracking_sigma: float = 1.0
+    """Denominator of the tracking exponentials, (m/s)^2 and (rad/s)^2 (1 = the paper's form)."""
+    contact_force_threshold: float = 500.0
+    """Foot contact force above which the contact-force term penalises, N."""
+    contact_threshold: float = 1.0
+    """Foot contact-force norm above which a foot counts as in contact, N."""
+    toe_threshold: float = 0.03
+    """d_toe threshold of the foothold penalty, m (tgmp-core `foothold::DEFAULT_TOE_THRESHOLD`)."""
+    sole_threshold: float = 0.02
+    """d_sole threshold of the foothold penalty, m (tgmp-core `foothold::DEFAULT_SOLE_THRESHOLD`)."""
+    style_weight: float = 0.0
+    """Weight of the style reward hook (set by the training code together with the hook)."""
+
+
+@dataclass
+class TerminationConfig:
+    """When an episode ends."""
+
+    episode_length: float = 20.0
+    """Time-out, s (a truncation: no termination penalty)."""
+    non_foot_contact: bool = True
+    """Terminate on any contact of a non-foot robot body with the terrain."""
+    joint_limit_margin: float = 0.0
+    """Terminate when a joint is beyond its position limit by more than this, rad."""
+    max_joint_acc: float = 1500.0
+    """Terminate when any joint acceleration exceeds this, rad/s^2 (measured over a policy step)."""
+    min_base_height: float = 0.45
+    """Fall: base height above the terrain under it below this, m."""
+    max_tilt: float = 1.0
+    """Fall: angle between base z and world z above this, rad."""
+
+
+@dataclass
+class EvalConfig:
+    """The paper's success-rate protocol: cross an 8 m x 8 m tile within a time limit."""
+
+    kinds: tuple[str, ...] = ("stage", "stairs_up", "stairs_down", "slope_up", "slope_down", "gap", "beam")
+    """The seven evaluation terrains."""
+    params: dict[str, dict[str, Any]] = field(
+        default_factory=lambda: {
+            "stage": {"height": 0.3},
+            "stairs_up": {"step_height": 0.13},
+            "stairs_down": {"step_height": 0.13},
+            "slope_up": {"angle": 15.0},
+            "slope_down": {"angle": 15.0},
+            "gap": {"width": 0.4},
+            "beam": {"width": 0.35},
+        }
+    )
+    """Generator parameters of each evaluation terrain (CONTRACTS section 4)."""
+    time_limit: float = 20.0
+    """Time allowed to traverse a tile, s."""
+    forward_speed: float = 0.6
+    """Forward velocity command during evaluation, m/s."""
+
+
+@dataclass
+class EnvConfig:
+    """Everything the training environment needs."""
+
+    num_envs: int = 64
+    """Robots simulated in parallel."""
+    seed: int = 0
+    """Seed of every random draw of the environment (commands, randomisation, resets)."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """Robot model and PD controller."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Physics."""
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    """Training terrain grid and curriculum."""
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    """Velocity commands."""
+    domain_rand: DomainRandConfig = field(default_factory=DomainRandConfig)
+    """Domain randomisation."""
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    """Reward weights and parameters."""
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    """Terminations."""
+    evaluation: EvalConfig = field(default_factory=EvalConfig)
+    """Success-rate protocol (used when the environment is built with `evaluation=True`)."""
+    obs_clip: float = 100.0
+    """Clip of the critic's privileged extras (SI units; the runner's normaliser scales them)."""
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
+        """Build a config from nested mappings, rejecting unknown keys at every level.
+
+        Args:
+            data: Mapping of field names to values; nested configs are mappings too.
+
+        Returns:
+            The config, with defaults for absent keys.
+
+        Raises:
+            ValueError: A key names no field (the message names the key and the config).
+        """
+        return from_dict(cls, data)
+
+
+T = TypeVar("T")
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any]) -> T:
+    """Build dataclass `cls` from a mapping, recursing into dataclass fields.
+
+    Args:
+        cls: A dataclass type.
+        data: Field values; unknown keys are an error.
+
+    Returns:
+        An instance of `cls`.
+
+    Raises:
+        ValueError: `data` has a key that is not a field of `cls`.
+    """
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{cls.__name__}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown key(s) {unknown}; known: {sorted(fields)}")
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+            kwargs[name] = from_dict(hint, value)
+        else:
+            kwargs[name] = _coerce(hint, value)
+    return cls(**kwargs)
+
+
+def _coerce(hint: Any, value: Any) -> Any:
+    """Turn lists from a file into the tuples/paths a field declares."""
+    if hint is Path:
+        return Path(value)
+    if typing.get_origin(hint) is tuple and isinstance(value, list):
+        return tuple(value)
+    return value

@@ -1,0 +1,74 @@
+"""Domain randomisation of model parameters: a few MjModel variants shared by the robots.
+
+Mass, centre of mass and friction are model fields, so each distinct draw is a copy of the scene
+model (`mujoco.rollout` takes one model per robot). `make_variants` draws `K` variants once; a robot
+is given a random variant at every reset, so over an episode stream each robot sees all `K`.
+Variant 0 is always the nominal robot.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from tgmp_train.envs.config import DomainRandConfig
+from tgmp_train.envs.scene import SceneLayout
+
+
+@dataclass(frozen=True)
+class Variants:
+    """The model variants and what was drawn for each.
+
+    Attributes:
+        models: K models (index = variant id).
+        mass: (K,) total robot mass, kg.
+        friction: (K,) ground friction coefficient.
+        com_offset: (K, 3) offset added to the base link's centre of mass, base frame, m.
+    """
+
+    models: list[mujoco.MjModel]
+    mass: np.ndarray
+    friction: np.ndarray
+    com_offset: np.ndarray
+
+
+def make_variants(
+    model: mujoco.MjModel,
+    layout: SceneLayout,
+    cfg: DomainRandConfig,
+    count: int,
+    nominal_friction: float,
+    rng: np.random.Generator,
+) -> Variants:
+    """Draw `count` variants of `model` (one, the nominal model, when randomisation is off).
+
+    Args:
+        model: The compiled scene.
+        layout: Where the base body and the geoms are.
+        cfg: Ranges of added base mass, friction and CoM offset.
+        count: K, the number of variants wanted.
+        nominal_friction: Friction of the nominal variant.
+        rng: Source of the draws.
+
+    Returns:
+        The variants.
+    """
+    count = count if cfg.enabled else 1
+    added = rng.uniform(*cfg.added_mass, size=count)
+    friction = rng.uniform(*cfg.friction, size=count)
+    com = rng.uniform(*cfg.com_offset, size=(count, 3))
+    added[0], friction[0], com[0] = 0.0, nominal_friction, 0.0
+    base = layout.base_body
+    robot_mass = float(model.body_subtreemass[base])
+    models = []
+    for k in range(count):
+        variant = copy.copy(model)
+        variant.body_mass[base] += added[k]
+        variant.body_ipos[base] += com[k]
+        variant.geom_friction[layout.terrain_geoms, 0] = friction[k]
+        variant.geom_friction[layout.robot_geoms, 0] = friction[k]
+        models.append(variant)
+    return Variants(models=models, mass=robot_mass + added, friction=friction, com_offset=com)

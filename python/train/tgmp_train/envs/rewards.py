@@ -1,0 +1,202 @@
+"""Reward terms of the paper's reward table plus the Foothold Penalty, one function per term.
+
+The foothold terms call the Rust formulas (`tgmp.foothold_reward`), the others are one line of
+numpy each. Each `reward_<name>(s, cfg)` maps a `StepState` to an (N,) float64 array of unweighted values; the
+weights come from the one table `RewardConfig.weights` (field names = term names), and
+`compute_rewards` sums `weight * value` (times the policy step when `RewardConfig.scale_by_dt`,
+Isaac Lab's convention, which the paper used). The style reward of the training code plugs in as
+an extra term through `KuavoEnv.set_style_reward`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import tgmp
+
+from tgmp_train.envs.config import RewardConfig
+
+
+@dataclass
+class StepState:
+    """Everything the reward and termination terms read after a policy step (numpy, N robots).
+
+    Attributes:
+        base_lin_vel: (N, 3) base linear velocity in the base frame, m/s.
+        base_ang_vel: (N, 3) base angular velocity in the base frame, rad/s.
+        projected_gravity: (N, 3) unit gravity direction in the base frame.
+        base_height: (N,) base height above the terrain straight below it, m.
+        q: (N, 26) joint positions, rad.
+        qd: (N, 26) joint velocities, rad/s.
+        qdd: (N, 26) joint accelerations over the last policy step, rad/s^2.
+        tau: (N, 26) joint torques applied by the PD actuators, Nm.
+        joint_limits: (26, 2) lower and upper joint limits, rad.
+        action: (N, 26) a_t.
+        last_action: (N, 26) a_{t-1}.
+        last_last_action: (N, 26) a_{t-2}.
+        command: (N, 3) [v_x, v_y, w_z] in the base frame.
+        foot_vel: (N, 2, 3) sole-centre linear velocity, world frame, m/s.
+        foot_force: (N, 2, 3) net contact force on each foot, world frame, N.
+        foot_contact: (N, 2) whether each foot touches the terrain.
+        d_toe: (N, 2) toe-to-terrain distance of each foot, m (inf: no terrain in range).
+        d_sole: (N, 2) largest sole-to-terrain distance of each foot, m.
+        non_foot_contact: (N,) whether a non-foot body touched the terrain during the step.
+        terminated: (N,) reset by a termination (not a time-out).
+    """
+
+    base_lin_vel: np.ndarray
+    base_ang_vel: np.ndarray
+    projected_gravity: np.ndarray
+    base_height: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    joint_limits: np.ndarray
+    action: np.ndarray
+    last_action: np.ndarray
+    last_last_action: np.ndarray
+    command: np.ndarray
+    foot_vel: np.ndarray
+    foot_force: np.ndarray
+    foot_contact: np.ndarray
+    d_toe: np.ndarray
+    d_sole: np.ndarray
+    non_foot_contact: np.ndarray
+    terminated: np.ndarray
+
+
+RewardFn = Callable[[StepState, RewardConfig], np.ndarray]
+
+
+def reward_lin_vel_tracking(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """exp(-|v_xy - v_xy^cmd|^2 / sigma)."""
+    err = np.sum((s.base_lin_vel[:, :2] - s.command[:, :2]) ** 2, axis=1)
+    return np.exp(-err / cfg.tracking_sigma)
+
+
+def reward_ang_vel_tracking(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """exp(-(w_z - w_z^cmd)^2 / sigma)."""
+    return np.exp(-((s.base_ang_vel[:, 2] - s.command[:, 2]) ** 2) / cfg.tracking_sigma)
+
+
+def reward_joint_vel(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|qdot|^2."""
+    return np.sum(s.qd**2, axis=1)
+
+
+def reward_joint_acc(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|qddot|^2."""
+    return np.sum(s.qdd**2, axis=1)
+
+
+def reward_joint_torque(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|tau|^2."""
+    return np.sum(s.tau**2, axis=1)
+
+
+def reward_joint_power(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|tau . qdot| (the absolute value of the mechanical power)."""
+    return np.abs(np.sum(s.tau * s.qd, axis=1))
+
+
+def reward_action_rate(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|a_t - a_{t-1}|^2."""
+    return np.sum((s.action - s.last_action) ** 2, axis=1)
+
+
+def reward_action_smoothness(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|(a_t - a_{t-1}) - (a_{t-1} - a_{t-2})|^2."""
+    return np.sum((s.action - 2.0 * s.last_action + s.last_last_action) ** 2, axis=1)
+
+
+def reward_joint_limit(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_j max(0, q - q_max) + max(0, q_min - q), rad."""
+    lower, upper = s.joint_limits[:, 0], s.joint_limits[:, 1]
+    return np.sum(np.maximum(0.0, s.q - upper) + np.maximum(0.0, lower - s.q), axis=1)
+
+
+def reward_feet_slide(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_feet |v_xy^foot|^2 * 1[contact]."""
+    return np.sum(np.sum(s.foot_vel[:, :, :2] ** 2, axis=2) * s.foot_contact, axis=1)
+
+
+def reward_contact_force(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_feet max(0, |f| - f_threshold), N."""
+    force = np.linalg.norm(s.foot_force, axis=2)
+    return np.sum(np.maximum(0.0, force - cfg.contact_force_threshold), axis=1)
+
+
+def reward_termination(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """1[reset by a termination]; time-outs are not penalised."""
+    return s.terminated.astype(np.float64)
+
+
+def _foothold(s: StepState, cfg: RewardConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(r_toe, r_sole), each (N,) summed over both feet, from `tgmp.foothold_reward`."""
+    n = s.d_toe.shape[0]
+    r_toe, r_sole = tgmp.foothold_reward(
+        np.ascontiguousarray(s.d_toe.reshape(-1)),
+        np.ascontiguousarray(s.d_sole.reshape(-1)),
+        np.ascontiguousarray(s.foot_contact.reshape(-1)),
+        d_toe_thr=cfg.toe_threshold,
+        d_sole_thr=cfg.sole_threshold,
+    )
+    return r_toe.reshape(n, -1).sum(axis=1), r_sole.reshape(n, -1).sum(axis=1)
+
+
+def reward_foothold_toe(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_feet -max(0, ((d_toe_thr - d_toe) / d_toe_thr)^3) (CONTRACTS section 3, via tgmp)."""
+    return _foothold(s, cfg)[0]
+
+
+def reward_foothold_sole(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_feet -clip(d_sole - d_sole_thr, 0, 1) * 1[contact] (CONTRACTS section 3, via tgmp)."""
+    return _foothold(s, cfg)[1]
+
+
+#: Every term, by name (= the field of `RewardWeights` that weights it).
+REWARD_TERMS: dict[str, RewardFn] = {
+    "lin_vel_tracking": reward_lin_vel_tracking,
+    "ang_vel_tracking": reward_ang_vel_tracking,
+    "joint_vel": reward_joint_vel,
+    "joint_acc": reward_joint_acc,
+    "joint_torque": reward_joint_torque,
+    "joint_power": reward_joint_power,
+    "action_rate": reward_action_rate,
+    "action_smoothness": reward_action_smoothness,
+    "joint_limit": reward_joint_limit,
+    "feet_slide": reward_feet_slide,
+    "contact_force": reward_contact_force,
+    "termination": reward_termination,
+    "foothold_toe": reward_foothold_toe,
+    "foothold_sole": reward_foothold_sole,
+}
+
+
+def compute_rewards(s: StepState, cfg: RewardConfig, dt: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Weighted sum of every term with a non-zero weight.
+
+    Args:
+        s: State after the step.
+        cfg: Weights and term parameters.
+        dt: Policy step, s (multiplies every weighted term when `cfg.scale_by_dt`).
+
+    Returns:
+        total (N,) and, per term name, its weighted contribution (N,).
+    """
+    scale = dt if cfg.scale_by_dt else 1.0
+    weights = dataclasses.asdict(cfg.weights)
+    total = np.zeros(s.q.shape[0])
+    terms: dict[str, np.ndarray] = {}
+    for name, fn in REWARD_TERMS.items():
+        weight = weights[name]
+        if weight == 0.0:
+            continue
+        value = weight * scale * fn(s, cfg)
+        terms[name] = value
+        total += value
+    return total, terms

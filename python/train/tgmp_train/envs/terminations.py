@@ -1,0 +1,88 @@
+"""Terminations and the paper's success-rate protocol.
+
+Training episodes end on a non-foot contact with the terrain, a joint past its position limits, an
+excessive joint acceleration, a fall (base too low or too tilted), or the time-out (a truncation).
+In evaluation a trial succeeds when the robot's base crosses the tile's goal line (from the
+generator's `TileInfo`) within the time limit, and fails on the first of the failure causes above
+or on time-out (the paper's appendix "Success Rate Configurations").
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+from tgmp_train.envs.config import TerminationConfig
+from tgmp_train.envs.rewards import StepState
+
+
+class Outcome(IntEnum):
+    """Result of one evaluation trial (0 while it is still running)."""
+
+    RUNNING = 0
+    SUCCESS = 1
+    NON_FOOT_CONTACT = 2
+    JOINT_LIMIT = 3
+    JOINT_ACC = 4
+    FALL = 5
+    TIMEOUT = 6
+
+
+def termination_flags(s: StepState, cfg: TerminationConfig) -> dict[str, np.ndarray]:
+    """Each termination cause as an (N,) bool array, keyed by name.
+
+    Args:
+        s: State after the step (`non_foot_contact`, `q`, `qdd`, `base_height`, `projected_gravity`).
+        cfg: Thresholds.
+
+    Returns:
+        `non_foot_contact`, `joint_limit`, `joint_acc`, `fall`.
+    """
+    lower = s.joint_limits[:, 0] - cfg.joint_limit_margin
+    upper = s.joint_limits[:, 1] + cfg.joint_limit_margin
+    tilt = np.arccos(np.clip(-s.projected_gravity[:, 2], -1.0, 1.0))
+    return {
+        "non_foot_contact": s.non_foot_contact & cfg.non_foot_contact,
+        "joint_limit": np.any((s.q < lower) | (s.q > upper), axis=1),
+        "joint_acc": np.any(np.abs(s.qdd) > cfg.max_joint_acc, axis=1),
+        "fall": (s.base_height < cfg.min_base_height) | (tilt > cfg.max_tilt),
+    }
+
+
+_FAILURE_ORDER = (
+    ("non_foot_contact", Outcome.NON_FOOT_CONTACT),
+    ("joint_limit", Outcome.JOINT_LIMIT),
+    ("joint_acc", Outcome.JOINT_ACC),
+    ("fall", Outcome.FALL),
+)
+
+
+def evaluation_outcome(
+    flags: dict[str, np.ndarray], reached: np.ndarray, elapsed: np.ndarray, time_limit: float
+) -> np.ndarray:
+    """Outcome of each trial after a step, per the paper's protocol.
+
+    A failure in the same step as reaching the goal counts as a failure.
+
+    Args:
+        flags: Termination flags of this step (`termination_flags`).
+        reached: (N,) whether the base has crossed the tile's goal line.
+        elapsed: (N,) trial time, s.
+        time_limit: Time allowed, s.
+
+    Returns:
+        (N,) int `Outcome` values (`RUNNING` where the trial goes on).
+    """
+    outcome = np.full(reached.shape, Outcome.RUNNING, dtype=np.int64)
+    done = np.zeros(reached.shape, dtype=bool)
+    for name, code in _FAILURE_ORDER:
+        hit = flags[name] & ~done
+        outcome[hit] = code
+        done |= hit
+    success = reached & ~done
+    outcome[success] = Outcome.SUCCESS
+    done |= success
+    timeout = (elapsed >= time_limit) & ~done
+    outcome[timeout] = Outcome.TIMEOUT
+    return outcome

@@ -1,0 +1,129 @@
+"""The batched Kuavo environment on every terrain kind: shapes, finiteness, standing, determinism,
+and the success protocol on constructed trials."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
+from tgmp_train.envs.config import DEFAULT_URDF, DomainRandConfig, EvalConfig, TerrainConfig
+
+KINDS = TerrainConfig().kinds
+
+if not DEFAULT_URDF.is_file():
+    pytest.skip(f"robot URDF missing: {DEFAULT_URDF}", allow_module_level=True)
+
+
+def small_config(kinds: tuple[str, ...], num_envs: int = 2, **kwargs) -> EnvConfig:
+    cfg = EnvConfig(num_envs=num_envs, terrain=TerrainConfig(kinds=kinds), **kwargs)
+    cfg.sim.nthread = 2
+    return cfg
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_random_actions_give_finite_observations_of_the_contract_shapes(kind: str) -> None:
+    env = KuavoEnv(small_config((kind,)))
+    obs = env.reset()
+    shapes = {
+        "actor": (2, 420),
+        "command": (2, 3),
+        "height_scan": (2, 63),
+        "critic": (2, 420 + 3 + 63 + PRIVILEGED_DIM),
+        "expert_state": (2, 64),
+    }
+    g = torch.Generator().manual_seed(1)
+    resets = 0
+    for _ in range(1000):
+        obs, reward, terminated, truncated, info = env.step(torch.rand(2, 26, generator=g) * 2.0 - 1.0)
+        for name in shapes:
+            assert torch.isfinite(getattr(obs, name)).all(), name
+        assert torch.isfinite(reward).all()
+        assert torch.isfinite(info["expert_state_next"]).all()
+        resets += int((terminated | truncated).sum())
+    for name, shape in shapes.items():
+        value = getattr(obs, name)
+        assert value.shape == shape and value.dtype == torch.float32, name
+    assert obs.proprio.shape == (2, 423)
+    assert reward.shape == (2,) and reward.dtype == torch.float32
+    assert terminated.dtype == torch.bool and truncated.dtype == torch.bool
+    assert {"reward/lin_vel_tracking", "reward/foothold_toe", "reward/termination"} <= set(info["log"])
+    assert resets > 0, "random actions should end some episodes"
+    env.close()
+
+
+def test_zero_action_at_q0_stands_for_two_seconds() -> None:
+    cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
+    env = KuavoEnv(cfg)
+    env.reset()
+    start = env.base_pos.copy()
+    for _ in range(int(round(2.0 / env.dt))):
+        _, _, terminated, truncated, _ = env.step(torch.zeros(2, 26))
+        assert not (terminated | truncated).any()
+    assert np.all(env.base_height > 0.8)
+    assert np.all(-env.projected_gravity[:, 2] > np.cos(0.15))  # tilted less than 0.15 rad
+    assert np.all(np.linalg.norm(env.base_pos[:, :2] - start[:, :2], axis=1) < 0.1)
+    env.close()
+
+
+def rollout(seed: int, steps: int) -> tuple[list[torch.Tensor], np.ndarray]:
+    env = KuavoEnv(small_config(("stairs_up", "gap"), num_envs=4, seed=seed))
+    g = torch.Generator().manual_seed(7)
+    record = [env.reset().critic]
+    for _ in range(steps):
+        obs, reward, *_ = env.step(torch.rand(4, 26, generator=g) * 2.0 - 1.0)
+        record += [obs.critic, obs.actor, obs.expert_state, reward]
+    state = env.backend.state.copy()
+    env.close()
+    return record, state
+
+
+def test_same_seed_same_actions_same_trajectory_bit_for_bit() -> None:
+    a, state_a = rollout(seed=5, steps=150)
+    b, state_b = rollout(seed=5, steps=150)
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert np.array_equal(state_a, state_b)
+    c, _ = rollout(seed=6, steps=5)
+    assert not all(torch.equal(x, y) for x, y in zip(a[:10], c[:10], strict=True))
+
+
+def evaluation_env() -> KuavoEnv:
+    cfg = EnvConfig(
+        num_envs=2, domain_rand=DomainRandConfig(enabled=False), evaluation=EvalConfig(kinds=("stage",))
+    )
+    cfg.sim.nthread = 2
+    return KuavoEnv(cfg, evaluation=True)
+
+
+def test_evaluation_success_when_the_goal_line_is_crossed() -> None:
+    env = evaluation_env()
+    tiles = env.grid.tiles
+    goal = tiles.goal[env.tile[0]]
+    env.place(
+        np.array([0]),
+        base_pos=np.array([[goal[0] + 0.2, goal[1], goal[2] + env.cfg.robot.base_height]]),
+        base_quat=np.array([[1.0, 0.0, 0.0, 0.0]]),
+        q=np.asarray(env.cfg.robot.q0)[None],
+    )
+    _, _, terminated, _, info = env.step(torch.zeros(2, 26))
+    assert info["outcome"].tolist() == [Outcome.SUCCESS, Outcome.RUNNING]
+    assert not terminated[0]
+    assert env.success_rates() == {"stage": 1.0}
+    env.close()
+
+
+def test_evaluation_failure_on_a_non_foot_collision() -> None:
+    env = evaluation_env()
+    start = env.grid.tiles.start[env.tile[1]]
+    pitched = np.array([[np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0]])  # 90 degrees nose down
+    env.place(
+        np.array([1]),
+        base_pos=np.array([[start[0], start[1], start[2] + 0.12]]),
+        base_quat=pitched,
+        q=np.asarray(env.cfg.robot.q0)[None],
+    )
+    _, _, terminated, _, info = env.step(torch.zeros(2, 26))
+    assert info["outcome"][1] == Outcome.NON_FOOT_CONTACT
+    assert terminated[1] and not terminated[0]
+    assert env.success_rates() == {"stage": 0.0}
+    env.close()

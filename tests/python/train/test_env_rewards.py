@@ -1,0 +1,169 @@
+"""Each reward term and termination against values worked out by hand on a constructed state."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from tgmp_train.envs.config import RewardConfig, RewardWeights, TerminationConfig
+from tgmp_train.envs.rewards import REWARD_TERMS, StepState, compute_rewards
+from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
+
+
+def constructed_state() -> StepState:
+    """Two robots; robot 0 carries hand-picked values, robot 1 is at rest."""
+    n = 2
+    z = np.zeros((n, 26))
+    q = z.copy()
+    q[0, 0] = 0.7  # 0.7 - 0.66322512 above the upper limit of leg_l1 (hand value below)
+    q[0, 3] = -0.1  # 0.1 below the knee's lower limit 0
+    qd = z.copy()
+    qd[0, :3] = [1.0, -2.0, 3.0]
+    tau = z.copy()
+    tau[0, :3] = [10.0, 5.0, -2.0]
+    qdd = z.copy()
+    qdd[0, 5] = 100.0
+    limits = np.tile([-1.0, 1.0], (26, 1))
+    limits[0] = [-0.31415927, 0.66322512]
+    limits[3] = [0.0, 2.53072742]
+    a, a1, a2 = z.copy(), z.copy(), z.copy()
+    a[0, 0], a1[0, 0], a2[0, 0] = 1.0, 0.5, 0.5
+    a[0, 1], a1[0, 1], a2[0, 1] = -1.0, 0.0, 1.0
+    foot_vel = np.zeros((n, 2, 3))
+    foot_vel[0, 0] = [0.3, 0.4, 9.0]  # slides 0.5 m/s in xy while in contact; z is ignored
+    foot_vel[0, 1] = [1.0, 1.0, 0.0]  # in the air: no slide penalty
+    foot_force = np.zeros((n, 2, 3))
+    foot_force[0, 0] = [0.0, 300.0, 400.0]  # |f| = 500 N
+    foot_force[0, 1] = [0.0, 0.0, 650.0]
+    return StepState(
+        base_lin_vel=np.array([[0.8, 0.1, 5.0], [0.0, 0.0, 0.0]]),
+        base_ang_vel=np.array([[0.0, 0.0, 0.3], [0.0, 0.0, 0.0]]),
+        projected_gravity=np.array([[0.0, 0.0, -1.0], [math.sin(1.2), 0.0, -math.cos(1.2)]]),
+        base_height=np.array([0.85, 0.40]),
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        joint_limits=limits,
+        action=a,
+        last_action=a1,
+        last_last_action=a2,
+        command=np.array([[1.0, -0.1, 0.5], [0.0, 0.0, 0.0]]),
+        foot_vel=foot_vel,
+        foot_force=foot_force,
+        foot_contact=np.array([[True, False], [False, False]]),
+        d_toe=np.array([[0.025, 0.2], [np.inf, 0.05]]),
+        d_sole=np.array([[0.07, 0.5], [0.0, 0.0]]),
+        non_foot_contact=np.array([False, True]),
+        terminated=np.array([False, True]),
+    )
+
+
+#: Thresholds the hand values below assume (set explicitly: the defaults may change).
+CFG = RewardConfig(toe_threshold=0.05, sole_threshold=0.02, contact_force_threshold=500.0, tracking_sigma=1.0)
+
+# Hand-computed values for robot 0 (robot 1 in comments where it matters).
+EXPECTED_ROBOT0 = {
+    # |(0.8, 0.1) - (1.0, -0.1)|^2 = 0.04 + 0.04 = 0.08
+    "lin_vel_tracking": math.exp(-0.08),
+    # (0.3 - 0.5)^2 = 0.04
+    "ang_vel_tracking": math.exp(-0.04),
+    "joint_vel": 1.0 + 4.0 + 9.0,
+    "joint_acc": 100.0**2,
+    "joint_torque": 100.0 + 25.0 + 4.0,
+    # tau . qd = 10 - 10 - 6 = -6
+    "joint_power": 6.0,
+    # (0.5)^2 + (-1)^2
+    "action_rate": 0.25 + 1.0,
+    # joint 0: (1 - 0.5) - (0.5 - 0.5) = 0.5; joint 1: (-1 - 0) - (0 - 1) = 0
+    "action_smoothness": 0.25,
+    "joint_limit": (0.7 - 0.66322512) + 0.1,
+    # left foot in contact, 0.3^2 + 0.4^2
+    "feet_slide": 0.25,
+    # max(0, 500 - 500) + max(0, 650 - 500)
+    "contact_force": 150.0,
+    "termination": 0.0,
+    # toe threshold 0.05: ((0.05 - 0.025) / 0.05)^3 = 0.125; 0.2 m is beyond the threshold
+    "foothold_toe": -0.125,
+    # sole threshold 0.02: left foot in contact, clip(0.07 - 0.02) = 0.05; right foot in the air
+    "foothold_sole": -0.05,
+}
+
+
+@pytest.mark.parametrize("name", sorted(REWARD_TERMS))
+def test_each_term_matches_the_hand_value(name: str) -> None:
+    value = REWARD_TERMS[name](constructed_state(), CFG)
+    assert value.shape == (2,)
+    assert value[0] == pytest.approx(EXPECTED_ROBOT0[name], rel=1e-12, abs=1e-12)
+
+
+def test_terms_at_rest() -> None:
+    value = {name: fn(constructed_state(), CFG)[1] for name, fn in REWARD_TERMS.items()}
+    assert value["lin_vel_tracking"] == 1.0 and value["ang_vel_tracking"] == 1.0
+    assert value["termination"] == 1.0
+    # A toe distance of inf (no terrain below) and exactly the threshold give no penalty.
+    assert value["foothold_toe"] == 0.0
+    assert all(value[k] == 0.0 for k in ("joint_vel", "joint_torque", "feet_slide", "contact_force"))
+
+
+def test_every_term_has_a_weight() -> None:
+    assert set(REWARD_TERMS) == set(RewardWeights.__dataclass_fields__)
+
+
+def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
+    dt = 0.02
+    total, terms = compute_rewards(constructed_state(), CFG, dt)
+    paper = {
+        "lin_vel_tracking": 5.0,
+        "ang_vel_tracking": 3.0,
+        "joint_vel": -2.0e-3,
+        "joint_acc": -2.5e-7,
+        "joint_torque": -1.0e-5,
+        "joint_power": -2.0e-5,
+        "action_rate": -0.005,
+        "action_smoothness": -0.01,
+        "joint_limit": -1.0,
+        "feet_slide": -0.1,
+        "contact_force": -0.001,
+        "termination": -200.0,
+        "foothold_toe": 1.0,
+        "foothold_sole": 1.0,
+    }
+    expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
+    assert total[0] == pytest.approx(expected, rel=1e-12)
+    assert terms["termination"][1] == pytest.approx(-200.0 * dt)
+
+
+def test_termination_flags_on_a_constructed_state() -> None:
+    s = constructed_state()
+    flags = termination_flags(s, TerminationConfig(max_joint_acc=50.0))
+    # Robot 0: past two joint limits and 100 rad/s^2 > 50; robot 1: non-foot contact, low and tilted 1.2 rad.
+    assert flags["joint_limit"].tolist() == [True, False]
+    assert flags["joint_acc"].tolist() == [True, False]
+    assert flags["non_foot_contact"].tolist() == [False, True]
+    assert flags["fall"].tolist() == [False, True]
+    flags = termination_flags(
+        s, TerminationConfig(joint_limit_margin=0.2, max_joint_acc=150.0, min_base_height=0.3)
+    )
+    assert flags["joint_limit"].tolist() == [False, False]
+    assert flags["joint_acc"].tolist() == [False, False]
+    assert flags["fall"].tolist() == [False, True]  # still tilted beyond 1.0 rad
+
+
+def test_evaluation_outcomes() -> None:
+    n = 5
+    none = np.zeros(n, dtype=bool)
+    flags = {k: none.copy() for k in ("non_foot_contact", "joint_limit", "joint_acc", "fall")}
+    flags["non_foot_contact"][1] = True
+    flags["joint_acc"][2] = True
+    reached = np.array([True, True, False, False, False])
+    elapsed = np.array([5.0, 5.0, 5.0, 20.0, 3.0])
+    outcome = evaluation_outcome(flags, reached, elapsed, time_limit=20.0)
+    assert outcome.tolist() == [
+        Outcome.SUCCESS,
+        Outcome.NON_FOOT_CONTACT,  # a collision in the step that reaches the goal is a failure
+        Outcome.JOINT_ACC,
+        Outcome.TIMEOUT,
+        Outcome.RUNNING,
+    ]
