@@ -1,0 +1,162 @@
+"""The policies an evaluation runs: an exported ONNX file or a training checkpoint, behind one call.
+
+Every policy is a :class:`PolicyFn`: ``actions = policy(proprio, height_scan)`` on batched torch tensors,
+the deterministic action that deployment would send. ONNX files run through the runtime's own inference
+(``tgmp.Policy``, tract) by default, or through onnxruntime; checkpoints written by
+``tgmp_train.runners.on_policy.OnPolicyRunner.save`` run the actor mean in torch.
+"""
+
+from __future__ import annotations
+
+import pickle
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+import torch
+
+from tgmp_train.eval.errors import PolicySourceError
+from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM
+
+OnnxBackend = Literal["tract", "onnxruntime"]
+
+
+class PolicyFn(Protocol):
+    """A deterministic policy on batches."""
+
+    def __call__(self, proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tensor:
+        """Actions for a batch of observations.
+
+        Args:
+            proprio: ``[O_t, c_t]``, shape (B, 423), float32.
+            height_scan: Flattened 9 x 7 scan, shape (B, 63), float32.
+
+        Returns:
+            Actions, shape (B, 26), float32, on the device of ``proprio``.
+        """
+        ...
+
+
+class _NumpyPolicy:
+    """A numpy function ``(proprio (B, 423), height_scan (B, 63)) -> (B, 26)`` as a :class:`PolicyFn`."""
+
+    def __init__(self, run: Callable[[np.ndarray, np.ndarray], Any]) -> None:
+        self._run = run
+
+    def __call__(self, proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tensor:
+        p = np.ascontiguousarray(proprio.detach().cpu().numpy(), dtype=np.float32)
+        h = np.ascontiguousarray(height_scan.detach().cpu().numpy(), dtype=np.float32)
+        actions = np.asarray(self._run(p, h), dtype=np.float32)
+        if actions.shape != (p.shape[0], NUM_ACTIONS):
+            raise PolicySourceError(f"the policy returned shape {actions.shape}, expected ({p.shape[0]}, 26)")
+        return torch.from_numpy(actions).to(proprio.device)
+
+
+def _onnx_policy(path: Path, backend: OnnxBackend) -> PolicyFn:
+    if backend == "tract":
+        try:
+            import tgmp
+        except ImportError as err:
+            raise PolicySourceError(
+                f"{path}: the tract backend needs the `tgmp` bindings (maturin develop -m "
+                "crates/tgmp-py/Cargo.toml); or choose the onnxruntime backend"
+            ) from err
+        try:
+            policy = tgmp.Policy.load(str(path))
+        except tgmp.TgmpError as err:
+            raise PolicySourceError(f"{path}: the runtime refuses the policy: {err}") from err
+        return _NumpyPolicy(policy.run)
+    if backend == "onnxruntime":
+        try:
+            import onnxruntime as ort
+        except ImportError as err:
+            raise PolicySourceError(
+                f"{path}: the onnxruntime backend needs the `onnxruntime` package"
+            ) from err
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        names = {i.name for i in session.get_inputs()}
+        if names != {"proprio", "height_scan"}:
+            raise PolicySourceError(
+                f"{path}: inputs are {sorted(names)}, expected ['height_scan', 'proprio']"
+            )
+
+        def run(proprio: np.ndarray, height_scan: np.ndarray) -> np.ndarray:
+            return session.run(["action"], {"proprio": proprio, "height_scan": height_scan})[0]
+
+        return _NumpyPolicy(run)
+    raise PolicySourceError(f"unknown ONNX backend {backend!r}; choose 'tract' or 'onnxruntime'")
+
+
+def _hidden_dims(state: Mapping[str, torch.Tensor], prefix: str) -> tuple[int, ...]:
+    """Hidden widths of an ``mlp`` from its Linear weights ``{prefix}{i}.weight`` (last one is the output)."""
+    layers = sorted(
+        (int(k[len(prefix) :].split(".")[0]), v)
+        for k, v in state.items()
+        if k.startswith(prefix) and k.endswith(".weight")
+    )
+    return tuple(int(w.shape[0]) for _, w in layers[:-1])
+
+
+class _TorchPolicy:
+    def __init__(self, actor: torch.nn.Module) -> None:
+        self._actor = actor
+
+    @torch.no_grad()
+    def __call__(self, proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tensor:
+        return self._actor(proprio, height_scan)
+
+
+def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
+    from tgmp_train.modules.actor_critic import ActorCritic
+
+    try:
+        # weights_only: tensors, containers and plain values only, so a checkpoint cannot run code.
+        state = torch.load(path, map_location=device, weights_only=True)
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
+        raise PolicySourceError(f"{path}: not a readable torch checkpoint ({err})") from err
+    if not isinstance(state, Mapping) or "actor_critic" not in state or "num_privileged_obs" not in state:
+        raise PolicySourceError(f"{path}: not a checkpoint of OnPolicyRunner.save (no 'actor_critic' entry)")
+    if state.get("actor_privileged", False):
+        raise PolicySourceError(
+            f"{path}: a privileged expert's actor needs privileged observations; evaluate deployable policies"
+        )
+    weights = state["actor_critic"]
+    model = ActorCritic(
+        PROPRIO_DIM,
+        SCAN_DIM,
+        int(state["num_privileged_obs"]),
+        NUM_ACTIONS,
+        actor_privileged=False,
+        actor_hidden_dims=_hidden_dims(weights, "actor.net."),
+        critic_hidden_dims=_hidden_dims(weights, "critic."),
+    )
+    try:
+        model.load_state_dict(weights)
+    except RuntimeError as err:
+        raise PolicySourceError(f"{path}: the checkpoint does not fit the actor-critic ({err})") from err
+    return _TorchPolicy(model.actor.to(device).eval())
+
+
+def load_policy(path: str | Path, backend: OnnxBackend = "tract", device: str = "cpu") -> PolicyFn:
+    """Loads a policy for evaluation.
+
+    Args:
+        path: An exported ``.onnx`` file, or a ``.pt`` checkpoint of the training runner.
+        backend: ONNX inference: ``"tract"`` (the runtime's, via ``tgmp.Policy``) or ``"onnxruntime"``.
+        device: Torch device of a checkpoint's actor.
+
+    Returns:
+        The policy.
+
+    Raises:
+        PolicySourceError: Missing file, unknown suffix, unavailable backend, or a file the backend refuses.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise PolicySourceError(f"{file}: no such file")
+    if file.suffix == ".onnx":
+        return _onnx_policy(file, backend)
+    if file.suffix == ".pt":
+        return _checkpoint_policy(file, device)
+    raise PolicySourceError(f"{file}: unknown policy type {file.suffix!r}; expected .onnx or .pt")

@@ -1,0 +1,370 @@
+"""The evaluation pipeline end to end: trials -> rollouts -> metrics -> report.md, results.json, PNGs.
+
+Two environments drive the trials here:
+
+* ``ScriptedEvalEnv``, **constructed for this test, not a simulation**: each robot's trials last and end
+  as a fixed schedule says, and its "joint positions" are the policy's actions scaled, so the test knows
+  every outcome and every recorded value independently of the code under test;
+* the real MuJoCo ``KuavoEnv`` in evaluation mode with a tiny random-weights exported policy, for a
+  handful of short trials (skipped, with the reason, when the ``tgmp`` bindings are not built).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+import torch
+from tgmp_train.eval.metrics import MetricsConfig, evaluate_rollouts
+from tgmp_train.eval.policies import load_policy
+from tgmp_train.eval.report import FIGURES, main, write_report
+from tgmp_train.eval.rollouts import MethodRollouts, save_reference
+from tgmp_train.eval.terrains import EVAL_TERRAINS, TABLE_COLUMNS
+from tgmp_train.eval.trials import EvalStep, run_trials
+from tgmp_train.modules.actor_critic import ActorCritic
+from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@dataclass
+class _Obs:
+    proprio: torch.Tensor
+    height_scan: torch.Tensor
+
+
+class ScriptedEvalEnv:
+    """Constructed evaluation environment (test only, no physics).
+
+    Robot ``i`` stands on terrain ``EVAL_TERRAINS[i % 7]``. Its k-th trial lasts ``12 + (i + 2 k) % 9``
+    steps and ends with ``"fall"`` when ``(k + i // 7) % (2 + (j + bias) % 5) == 0`` (j: the terrain's
+    index, ``bias``: one per method), with ``"success"`` otherwise. Joint positions are ``0.1 * action``,
+    torques ``10 * q`` and accelerations ``-100 * q``. Every trial is logged with its start step and its
+    per-step joint positions.
+    """
+
+    def __init__(self, num_envs: int, bias: int, seed: int = 0) -> None:
+        self.num_envs = num_envs
+        self.dt = 0.02
+        self.time_limit = 1.0
+        self.robot_terrains = np.array([EVAL_TERRAINS[i % 7] for i in range(num_envs)])
+        self.bias = bias
+        self.generator = torch.Generator().manual_seed(seed)
+        self.clock = 0
+        self.trial = np.zeros(num_envs, dtype=int)
+        self.step_in_trial = np.zeros(num_envs, dtype=int)
+        self.log: list[dict] = []
+        self.current: list[dict] = []
+
+    def _duration(self, i: int) -> int:
+        return 12 + (i + 2 * int(self.trial[i])) % 9
+
+    def _outcome(self, i: int) -> str:
+        j = EVAL_TERRAINS.index(self.robot_terrains[i])
+        return "fall" if (int(self.trial[i]) + i // 7) % (2 + (j + self.bias) % 5) == 0 else "success"
+
+    def _begin(self, i: int) -> dict:
+        entry = {"robot": i, "terrain": self.robot_terrains[i], "start": self.clock, "q": []}
+        entry["outcome"] = self._outcome(i)
+        self.log.append(entry)
+        return entry
+
+    def _obs(self) -> _Obs:
+        proprio = torch.randn(self.num_envs, PROPRIO_DIM, generator=self.generator)
+        index = torch.tensor([EVAL_TERRAINS.index(k) for k in self.robot_terrains], dtype=torch.float32)
+        return _Obs(proprio, index[:, None].expand(-1, SCAN_DIM).contiguous() * 0.1)
+
+    def reset(self) -> _Obs:
+        self.current = [self._begin(i) for i in range(self.num_envs)]
+        return self._obs()
+
+    def step(self, actions: torch.Tensor) -> EvalStep:
+        q = 0.1 * actions.numpy().astype(np.float64)
+        self.clock += 1
+        self.step_in_trial += 1
+        outcome = np.full(self.num_envs, "running", dtype="<U16")
+        for i in range(self.num_envs):
+            self.current[i]["q"].append(q[i].copy())
+            if self.step_in_trial[i] == self._duration(i):
+                outcome[i] = self.current[i]["outcome"]
+                self.trial[i] += 1
+                self.step_in_trial[i] = 0
+                self.current[i] = self._begin(i)
+        return EvalStep(self._obs(), outcome, q, 10.0 * q, -100.0 * q)
+
+
+def tiny_actor_critic(seed: int) -> ActorCritic:
+    torch.manual_seed(seed)
+    return ActorCritic(PROPRIO_DIM, SCAN_DIM, 4, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,))
+
+
+def save_checkpoint(model: ActorCritic, path: Path) -> Path:
+    """The entries of ``OnPolicyRunner.save`` that a policy needs."""
+    torch.save({"actor_critic": model.state_dict(), "num_privileged_obs": 4, "actor_privileged": False}, path)
+    return path
+
+
+def test_run_trials_counts_and_records_the_first_trials_per_terrain() -> None:
+    env = ScriptedEvalEnv(num_envs=14, bias=0)
+    policy = LinearPolicy(0)
+    trials, record = 9, 3
+    terrains = run_trials(env, policy, trials, record, progress=False)
+    assert list(terrains) == list(EVAL_TERRAINS)
+    finished = [e for e in env.log if len(e["q"]) == 12 + (e["robot"] + 2 * trial_number(env, e)) % 9]
+    ordered = sorted(finished, key=lambda e: (e["start"], e["robot"]))
+    for kind, rollouts in terrains.items():
+        first = [e for e in ordered if e["terrain"] == kind][:trials]
+        assert rollouts.num_trials == trials and rollouts.num_recorded == record
+        assert sorted(rollouts.outcomes.tolist()) == sorted(e["outcome"] for e in first)
+        for row, entry in enumerate(first[:record]):
+            steps = len(entry["q"]) - 1  # the ending step is not recorded
+            assert rollouts.lengths[row] == steps
+            np.testing.assert_allclose(
+                rollouts.joint_pos[row, :steps], np.array(entry["q"][:steps]), rtol=1e-6
+            )
+            np.testing.assert_allclose(
+                rollouts.torques[row, :steps], 10 * np.array(entry["q"][:steps]), rtol=1e-6
+            )
+
+
+def trial_number(env: ScriptedEvalEnv, entry: dict) -> int:
+    return sum(1 for e in env.log if e["robot"] == entry["robot"] and e["start"] < entry["start"])
+
+
+class LinearPolicy:
+    """A fixed random linear map of the observations (a stand-in policy for the scripted environment)."""
+
+    def __init__(self, seed: int) -> None:
+        generator = torch.Generator().manual_seed(seed)
+        self.weight = torch.randn(PROPRIO_DIM + SCAN_DIM, NUM_ACTIONS, generator=generator) / 20.0
+
+    def __call__(self, proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(torch.cat([proprio, height_scan], dim=1) @ self.weight)
+
+
+def test_checkpoint_and_onnx_policies_agree_with_torch(tmp_path: Path) -> None:
+    model = tiny_actor_critic(1)
+    proprio, scan = torch.randn(5, PROPRIO_DIM), torch.randn(5, SCAN_DIM)
+    expected = model.actor(proprio, scan).detach()
+    from_checkpoint = load_policy(save_checkpoint(model, tmp_path / "tiny.pt"))
+    torch.testing.assert_close(from_checkpoint(proprio, scan), expected)
+    onnx_path = export_tiny(model, tmp_path / "tiny.onnx")
+    from_onnx = load_policy(onnx_path, backend="onnxruntime")
+    torch.testing.assert_close(from_onnx(proprio, scan), expected, atol=1e-5, rtol=1e-5)
+
+
+def export_tiny(
+    model: ActorCritic,
+    path: Path,
+    policy_dt: float = 0.02,
+    q0: list[float] | None = None,
+    action_scale: float = 0.25,
+) -> Path:
+    from tgmp_train.data.robot import POLICY_JOINT_NAMES
+    from tgmp_train.export import (
+        FRAME_TERMS,
+        HeightScanContract,
+        ObservationContract,
+        ObservationTerm,
+        PolicyContract,
+        export_onnx,
+    )
+
+    contract = PolicyContract(
+        joint_names=list(POLICY_JOINT_NAMES),
+        q0=[0.0] * NUM_ACTIONS if q0 is None else list(q0),
+        action_scale=action_scale,
+        action_clip=100.0,
+        kp=[100.0] * NUM_ACTIONS,
+        kd=[2.0] * NUM_ACTIONS,
+        policy_dt=policy_dt,
+        observation=ObservationContract(
+            history_len=5,
+            frame=[ObservationTerm(name, size, 1.0, 100.0) for name, size in FRAME_TERMS],
+            command_scale=[1.0, 1.0, 1.0],
+            command_clip=100.0,
+        ),
+        height_scan=HeightScanContract(nx=9, ny=7, resolution=0.1, x_min=-0.1, y_min=-0.3, clip=[-1.0, 1.0]),
+    )
+    return export_onnx(model, contract, path)
+
+
+def check_png(path: Path) -> None:
+    assert path.is_file(), path
+    assert path.read_bytes()[:8] == PNG_SIGNATURE, path
+    image = matplotlib.image.imread(path)
+    assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+
+
+def table_rows(markdown: str, heading: str) -> list[list[str]]:
+    """The rows of the first Markdown table after a heading, as lists of cells."""
+    section = markdown.split(heading, 1)[1]
+    lines = [line for line in section.splitlines() if line.startswith("|")]
+    block = []
+    for line in lines:
+        block.append([cell.strip() for cell in line.strip("|").split("|")])
+        if len(block) > 2 and not section.split(line, 1)[1].lstrip(" ").startswith("\n|"):
+            break
+    return block
+
+
+def constructed_reference(rng: np.random.Generator) -> dict[str, list[np.ndarray]]:
+    """Motion data per terrain (constructed sinusoidal joint trajectories, one amplitude per terrain)."""
+    t = np.arange(300)[:, None] * 0.02
+    return {
+        kind: [0.05 * (1 + i) * np.sin(2 * np.pi * t + rng.uniform(0, 6, size=(1, 26))) for _ in range(2)]
+        for i, kind in enumerate(EVAL_TERRAINS)
+    }
+
+
+def test_report_command_end_to_end_on_constructed_rollouts(tmp_path: Path) -> None:
+    """Constructed rollouts (ScriptedEvalEnv, not a simulation) through the CLI to every table and plot."""
+    trials, record = 12, 4
+    paths, expected_rates = [], {}
+    for name, bias, seed in (("Baseline RL", 0, 0), ("AMP", 1, 1), ("Ours", 2, 2)):
+        env = ScriptedEvalEnv(num_envs=21, bias=bias, seed=seed)
+        terrains = run_trials(env, LinearPolicy(seed), trials, record, progress=False)
+        method = MethodRollouts(name, terrains)
+        paths.append(tmp_path / f"{name.replace(' ', '_')}.npz")
+        method.save(paths[-1])
+        expected_rates[name] = {k: float(np.mean(r.outcomes == "success")) for k, r in terrains.items()}
+    reference = tmp_path / "motion.npz"
+    save_reference(reference, constructed_reference(np.random.default_rng(0)), dt=0.01)
+    out = tmp_path / "report"
+    files = main(
+        [
+            "--policies",
+            *map(str, paths),
+            "--names",
+            "Baseline RL",
+            "AMP",
+            "Ours",
+            "--reference",
+            str(reference),
+            "--output-dir",
+            str(out),
+            "--metrics.num-clips",
+            "200",
+            "--metrics.tsne-points-per-terrain",
+            "40",
+            "--no-progress",
+        ]
+    )
+    assert set(files.figures) == set(FIGURES)
+    for key, name in FIGURES.items():
+        check_png(out / name)
+        assert files.figures[key] == out / name
+    markdown = (out / "report.md").read_text()
+    rows = table_rows(markdown, "## Success rate (%)")
+    assert rows[0] == ["**Method**", *[f"**{TABLE_COLUMNS[k]}**" for k in EVAL_TERRAINS]]
+    assert [r[0] for r in rows[2:]] == ["Baseline RL", "AMP", "Ours"]
+    for row in rows[2:]:
+        assert len(row) == 8
+        for kind, cell in zip(EVAL_TERRAINS, row[1:], strict=True):
+            value = float(cell.strip("*"))
+            assert value == pytest.approx(100 * expected_rates[row[0]][kind], abs=0.005)
+    # The best rate of every column is bold.
+    for column, kind in enumerate(EVAL_TERRAINS, start=1):
+        best = max(expected_rates[name][kind] for name in expected_rates)
+        for row in rows[2:]:
+            assert row[column].startswith("**") == (expected_rates[row[0]][kind] == best)
+    results = json.loads((out / "results.json").read_text())
+    assert [m["name"] for m in results["methods"]] == ["Baseline RL", "AMP", "Ours"]
+    for method in results["methods"]:
+        assert set(method["mmd"]) == set(EVAL_TERRAINS)
+        assert method["mean_mmd"] == pytest.approx(np.mean([v["mmd"] for v in method["mmd"].values()]))
+        assert -1.0 <= method["silhouette"] <= 1.0
+        assert method["smoothness"]["torque"]["mean"] > 0
+        assert math.isfinite(method["smoothness"]["acceleration"]["std"])
+        for s in method["success"].values():
+            assert s["ci_low"] <= s["rate"] <= s["ci_high"]
+            assert s["trials"] == trials
+    assert results["motion_data_silhouette"] is not None
+    for heading in ("Naturalness", "Diversity", "Smoothness", "Wilson intervals"):
+        assert heading in markdown
+    assert re.search(r"Gaussian RBF kernel, bandwidth = median pairwise distance", markdown)
+
+
+def test_report_from_metrics_without_motion_data(tmp_path: Path) -> None:
+    """Without motion data the MMD figure and table are skipped, everything else is written."""
+    env = ScriptedEvalEnv(num_envs=7, bias=0)
+    terrains = run_trials(env, LinearPolicy(3), 4, 2, progress=False)
+    report = evaluate_rollouts(
+        MethodRollouts("Ours", terrains), None, MetricsConfig(tsne_points_per_terrain=20)
+    )
+    files = write_report([report], tmp_path, MetricsConfig(tsne_points_per_terrain=20))
+    assert "mmd" not in files.figures
+    assert set(files.figures) == {"success", "tsne", "smoothness"}
+    assert "No motion data given: skipped." in files.markdown.read_text()
+
+
+def test_report_command_through_the_real_environment(tmp_path: Path) -> None:
+    """A tiny random-weights exported policy through the MuJoCo environment's evaluation mode, by the CLI."""
+    try:
+        import tgmp
+        from tgmp_train.envs.config import EnvConfig
+        from tgmp_train.envs.kuavo_env import KuavoEnv  # noqa: F401
+    except ImportError as err:
+        pytest.skip(f"the MuJoCo environment cannot be imported ({err}); the tgmp bindings are not built")
+    from tgmp_train.eval.errors import PolicySourceError
+
+    backend = "tract" if hasattr(tgmp, "Policy") else "onnxruntime"
+    settings = tmp_path / "env.json"
+    settings.write_text(json.dumps({"evaluation": {"time_limit": 0.4}}))
+    robot = EnvConfig().robot
+    q0, scale = [float(v) for v in robot.q0], float(robot.action_scale)
+    policy = export_tiny(tiny_actor_critic(4), tmp_path / "tiny.onnx", q0=q0, action_scale=scale)
+    out = tmp_path / "report"
+    common = ["--env-config", str(settings), "--num-envs", "7", "--trials", "2", "--record-trials", "1"]
+    common += ["--onnx-backend", backend, "--output-dir", str(out), "--no-progress"]
+    files = main(
+        ["--policies", str(policy), "--names", "tiny", *common, "--metrics.tsne-points-per-terrain", "5"]
+    )
+    for figure in files.figures.values():
+        check_png(figure)
+    assert {"success", "smoothness"} <= set(files.figures)
+    results = json.loads(files.results.read_text())
+    (method,) = results["methods"]
+    assert sorted(method["success"]) == sorted(EVAL_TERRAINS)
+    for s in method["success"].values():
+        assert s["trials"] == 2
+    recorded = MethodRollouts.load(out / "rollouts" / "tiny.npz")
+    for rollouts in recorded.terrains.values():
+        assert set(rollouts.outcomes.tolist()) <= {
+            "success",
+            "non_foot_contact",
+            "joint_limit",
+            "joint_acc",
+            "fall",
+            "timeout",
+        }
+        assert rollouts.lengths[0] <= math.ceil(0.4 / 0.02) + 1
+    rows = table_rows(files.markdown.read_text(), "## Success rate (%)")
+    assert [r[0] for r in rows[2:]] == ["tiny"] and len(rows[0]) == 8
+    slow = export_tiny(tiny_actor_critic(4), tmp_path / "slow.onnx", 0.01, q0, scale)
+    with pytest.raises(PolicySourceError, match="policy_dt"):
+        main(["--policies", str(slow), *common])
+
+
+def test_bad_inputs_are_named_errors(tmp_path: Path) -> None:
+    from tgmp_train.eval.errors import EvalInputError, PolicySourceError, RolloutFileError
+
+    with pytest.raises(EvalInputError, match="2 names for 1 policies"):
+        main(["--policies", str(tmp_path / "a.npz"), "--names", "A", "B", "--output-dir", str(tmp_path)])
+    with pytest.raises(RolloutFileError, match="no such file"):
+        main(["--policies", str(tmp_path / "a.npz"), "--output-dir", str(tmp_path)])
+    (tmp_path / "notes.txt").write_text("not a policy")
+    with pytest.raises(PolicySourceError, match="unknown policy type"):
+        load_policy(tmp_path / "notes.txt")
+    (tmp_path / "broken.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(PolicySourceError, match="torch checkpoint"):
+        load_policy(tmp_path / "broken.pt")
+    (tmp_path / "broken.npz").write_bytes(b"not an archive")
+    with pytest.raises(RolloutFileError, match="not an npz archive"):
+        MethodRollouts.load(tmp_path / "broken.npz")
