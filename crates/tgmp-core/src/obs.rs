@@ -3,6 +3,45 @@
 //! These sizes are the public interface between training, export and the runtime: the ONNX
 //! policy's inputs are `proprio` (`PROPRIO_DIM`) and `height_scan` (`SCAN_LEN`), its output
 //! `action` (`NUM_ACTIONS`).
+//!
+//! Observation building is implemented once, here: [`ObservationBuilder`] scales and clips
+//! each actor frame by [`ObsConfig`], keeps the 5-frame history of N robots and writes
+//! `proprio = [O_t, c_t]`; the runtime uses it with N = 1 and the training environment (through
+//! Python) with N robots. [`ExpertStateBuilder`] assembles the expert state
+//! `s_t = [q, qdot, p_ee]` with the robot's forward kinematics.
+//!
+//! ```
+//! use tgmp_core::obs::{FrameInputs, ObsConfig, ObservationBuilder, NUM_ACTIONS, PROPRIO_DIM};
+//!
+//! let mut builder = ObservationBuilder::new(ObsConfig::default(), 1)?;
+//! let q = ObsConfig::default().q0;
+//! let zeros = [0.0; NUM_ACTIONS];
+//! let frame = FrameInputs {
+//!     base_ang_vel: &[0.0; 3],
+//!     projected_gravity: &[0.0, 0.0, -1.0],
+//!     q: &q,
+//!     qdot: &zeros,
+//!     last_action: &zeros,
+//! };
+//! builder.reset(&[0], &frame)?;
+//! let mut proprio = [0.0; PROPRIO_DIM];
+//! builder.write_proprio(&[0.5, 0.0, 0.0], &mut proprio)?;
+//! assert_eq!(proprio[5], -1.0); // projected gravity z of the oldest frame
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod builder;
+mod config;
+mod error;
+mod expert;
+
+pub use builder::{FrameInputs, ObservationBuilder};
+pub use config::{
+    DEFAULT_ANG_VEL_SCALE, DEFAULT_COMMAND_SCALE, DEFAULT_HEIGHT_SCAN_CLIP,
+    DEFAULT_JOINT_POS_SCALE, DEFAULT_JOINT_VEL_SCALE, DEFAULT_OBS_CLIP, ObsConfig, frame_offsets,
+};
+pub use error::ObsError;
+pub use expert::ExpertStateBuilder;
 
 /// Number of policy joints (legs 12, arms 14; the head is held by the runtime).
 pub const NUM_ACTIONS: usize = 26;

@@ -1,0 +1,286 @@
+//! The batched actor-observation builder: frame scaling, 5-frame history, `proprio` output.
+
+use super::config::{ObsConfig, frame_offsets};
+use super::error::ObsError;
+use super::{ACTOR_FRAME_DIM, COMMAND_DIM, HISTORY_LEN, NUM_ACTIONS, PROPRIO_DIM, SCAN_LEN};
+
+/// One frame of raw (unscaled) actor inputs for a set of robots, row-major, one row per robot.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameInputs<'a> {
+    /// Base angular velocity in the base frame, rad/s: `rows x 3`.
+    pub base_ang_vel: &'a [f64],
+    /// Unit gravity direction in the base frame: `rows x 3` (`[0, 0, -1]` when upright).
+    pub projected_gravity: &'a [f64],
+    /// Policy joint positions, rad: `rows x 26`.
+    pub q: &'a [f64],
+    /// Policy joint velocities, rad/s: `rows x 26`.
+    pub qdot: &'a [f64],
+    /// The previous action: `rows x 26`.
+    pub last_action: &'a [f64],
+}
+
+impl FrameInputs<'_> {
+    /// Checks every array for `rows` rows of finite values.
+    fn check(&self, rows: usize) -> Result<(), ObsError> {
+        check_array("base_ang_vel", self.base_ang_vel, rows * 3)?;
+        check_array("projected_gravity", self.projected_gravity, rows * 3)?;
+        check_array("q", self.q, rows * NUM_ACTIONS)?;
+        check_array("qdot", self.qdot, rows * NUM_ACTIONS)?;
+        check_array("last_action", self.last_action, rows * NUM_ACTIONS)
+    }
+}
+
+/// Checks that `values` holds `expected` finite numbers.
+pub(super) fn check_array(
+    name: &'static str,
+    values: &[f64],
+    expected: usize,
+) -> Result<(), ObsError> {
+    if values.len() != expected {
+        return Err(ObsError::Length {
+            name,
+            got: values.len(),
+            expected,
+        });
+    }
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(ObsError::NonFinite {
+            name,
+            index,
+            value: values[index],
+        }),
+    }
+}
+
+/// Builds the actor observation of N robots (CONTRACTS section 2).
+///
+/// Each robot has a ring of [`HISTORY_LEN`] scaled and clipped actor frames. [`Self::push`]
+/// appends one frame per robot (dropping the oldest), [`Self::reset`] fills the whole history
+/// of some robots with their current frame (so a reset robot sees a steady past), and
+/// [`Self::write_proprio`] writes `[O_t (oldest first), c_t]` into a caller's buffer. After
+/// construction nothing allocates. A `reset` followed by a `push` of the same frame leaves the
+/// reset robots' history unchanged, so an environment may reset some robots and then push all.
+#[derive(Debug, Clone)]
+pub struct ObservationBuilder {
+    config: ObsConfig,
+    scales: [f64; ACTOR_FRAME_DIM],
+    num_envs: usize,
+    /// `num_envs x HISTORY_LEN x ACTOR_FRAME_DIM`: slot `s` of robot `i` at `(i * HISTORY_LEN + s)`.
+    history: Vec<f64>,
+    /// The slot holding every robot's newest frame.
+    newest: usize,
+}
+
+impl ObservationBuilder {
+    /// A builder for `num_envs` robots; the history starts at zero until the first reset.
+    ///
+    /// # Errors
+    /// [`ObsError::NoEnvs`] for zero robots, [`ObsError::Config`] for an invalid config.
+    pub fn new(config: ObsConfig, num_envs: usize) -> Result<Self, ObsError> {
+        if num_envs == 0 {
+            return Err(ObsError::NoEnvs);
+        }
+        config.validate()?;
+        Ok(Self {
+            scales: config.frame_scales(),
+            config,
+            num_envs,
+            history: vec![0.0; num_envs * HISTORY_LEN * ACTOR_FRAME_DIM],
+            newest: HISTORY_LEN - 1,
+        })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &ObsConfig {
+        &self.config
+    }
+
+    /// Number of robots.
+    #[must_use]
+    pub fn num_envs(&self) -> usize {
+        self.num_envs
+    }
+
+    /// Scales and clips one robot's raw inputs (row `row` of `inputs`) into `frame`.
+    pub fn build_frame(
+        &self,
+        inputs: &FrameInputs<'_>,
+        row: usize,
+        frame: &mut [f64; ACTOR_FRAME_DIM],
+    ) {
+        let [ang, grav, pos, vel, act, end] = frame_offsets();
+        frame[ang..grav].copy_from_slice(&inputs.base_ang_vel[row * 3..row * 3 + 3]);
+        frame[grav..pos].copy_from_slice(&inputs.projected_gravity[row * 3..row * 3 + 3]);
+        let joints = row * NUM_ACTIONS..(row + 1) * NUM_ACTIONS;
+        for ((out, q), q0) in frame[pos..vel]
+            .iter_mut()
+            .zip(&inputs.q[joints.clone()])
+            .zip(&self.config.q0)
+        {
+            *out = q - q0;
+        }
+        frame[vel..act].copy_from_slice(&inputs.qdot[joints.clone()]);
+        frame[act..end].copy_from_slice(&inputs.last_action[joints]);
+        let clip = self.config.clip;
+        for (value, scale) in frame.iter_mut().zip(&self.scales) {
+            *value = (*value * scale).clamp(-clip, clip);
+        }
+    }
+
+    /// Appends one frame per robot: `inputs` has `num_envs` rows.
+    ///
+    /// # Errors
+    /// [`ObsError::Length`] or [`ObsError::NonFinite`] for a bad input (nothing is written).
+    pub fn push(&mut self, inputs: &FrameInputs<'_>) -> Result<(), ObsError> {
+        inputs.check(self.num_envs)?;
+        self.newest = (self.newest + 1) % HISTORY_LEN;
+        let mut frame = [0.0; ACTOR_FRAME_DIM];
+        for env in 0..self.num_envs {
+            self.build_frame(inputs, env, &mut frame);
+            let start = (env * HISTORY_LEN + self.newest) * ACTOR_FRAME_DIM;
+            self.history[start..start + ACTOR_FRAME_DIM].copy_from_slice(&frame);
+        }
+        Ok(())
+    }
+
+    /// Fills the whole history of robots `envs` with their current frame: row `k` of `inputs`
+    /// belongs to robot `envs[k]`.
+    ///
+    /// # Errors
+    /// [`ObsError::EnvIndex`] for an index out of range, [`ObsError::Length`] or
+    /// [`ObsError::NonFinite`] for a bad input (nothing is written).
+    pub fn reset(&mut self, envs: &[usize], inputs: &FrameInputs<'_>) -> Result<(), ObsError> {
+        inputs.check(envs.len())?;
+        if let Some(&index) = envs.iter().find(|&&e| e >= self.num_envs) {
+            return Err(ObsError::EnvIndex {
+                index,
+                num_envs: self.num_envs,
+            });
+        }
+        let mut frame = [0.0; ACTOR_FRAME_DIM];
+        for (row, &env) in envs.iter().enumerate() {
+            self.build_frame(inputs, row, &mut frame);
+            let start = env * HISTORY_LEN * ACTOR_FRAME_DIM;
+            for slot in self.history[start..start + HISTORY_LEN * ACTOR_FRAME_DIM]
+                .chunks_exact_mut(ACTOR_FRAME_DIM)
+            {
+                slot.copy_from_slice(&frame);
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes `proprio = [O_t, c_t]` of every robot into `out` (`num_envs x 423`), the history
+    /// oldest frame first and the command `command` (`num_envs x 3`, `[v_x, v_y, w_z]`) scaled
+    /// and clipped.
+    ///
+    /// # Errors
+    /// [`ObsError::Length`] for a wrong-sized buffer, [`ObsError::NonFinite`] for a bad command.
+    pub fn write_proprio(&self, command: &[f64], out: &mut [f64]) -> Result<(), ObsError> {
+        check_array("command", command, self.num_envs * COMMAND_DIM)?;
+        if out.len() != self.num_envs * PROPRIO_DIM {
+            return Err(ObsError::Length {
+                name: "proprio",
+                got: out.len(),
+                expected: self.num_envs * PROPRIO_DIM,
+            });
+        }
+        let clip = self.config.clip;
+        for (env, row) in out.chunks_exact_mut(PROPRIO_DIM).enumerate() {
+            let ring = &self.history
+                [env * HISTORY_LEN * ACTOR_FRAME_DIM..(env + 1) * HISTORY_LEN * ACTOR_FRAME_DIM];
+            for age in 0..HISTORY_LEN {
+                let slot = (self.newest + 1 + age) % HISTORY_LEN;
+                row[age * ACTOR_FRAME_DIM..(age + 1) * ACTOR_FRAME_DIM]
+                    .copy_from_slice(&ring[slot * ACTOR_FRAME_DIM..(slot + 1) * ACTOR_FRAME_DIM]);
+            }
+            let cmd = &command[env * COMMAND_DIM..(env + 1) * COMMAND_DIM];
+            for ((value, c), scale) in row[HISTORY_LEN * ACTOR_FRAME_DIM..]
+                .iter_mut()
+                .zip(cmd)
+                .zip(&self.config.command_scale)
+            {
+                *value = (c * scale).clamp(-clip, clip);
+            }
+        }
+        Ok(())
+    }
+
+    /// Clips and scales raw height scans (terrain z minus base z, `num_envs x 63`, the 9 x 7
+    /// grid flattened x first) into the policy's `height_scan` input `out` (same shape).
+    ///
+    /// # Errors
+    /// [`ObsError::Length`] for wrong sizes, [`ObsError::NonFinite`] for a NaN or infinite
+    /// height (an unknown cell must be filled before it reaches the policy).
+    pub fn write_height_scan(&self, raw: &[f64], out: &mut [f64]) -> Result<(), ObsError> {
+        check_array("height_scan", raw, self.num_envs * SCAN_LEN)?;
+        if out.len() != raw.len() {
+            return Err(ObsError::Length {
+                name: "height_scan output",
+                got: out.len(),
+                expected: raw.len(),
+            });
+        }
+        let [low, high] = self.config.height_scan_clip;
+        for (o, r) in out.iter_mut().zip(raw) {
+            *o = r.clamp(low, high) * self.config.height_scan_scale;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every input of one robot set to `value`.
+    struct Constant {
+        three: [f64; 3],
+        joints: [f64; NUM_ACTIONS],
+    }
+
+    impl Constant {
+        fn new(value: f64) -> Self {
+            Self {
+                three: [value; 3],
+                joints: [value; NUM_ACTIONS],
+            }
+        }
+
+        fn inputs(&self) -> FrameInputs<'_> {
+            FrameInputs {
+                base_ang_vel: &self.three,
+                projected_gravity: &self.three,
+                q: &self.joints,
+                qdot: &self.joints,
+                last_action: &self.joints,
+            }
+        }
+    }
+
+    #[test]
+    fn history_is_oldest_first() {
+        let config = ObsConfig {
+            q0: [0.0; NUM_ACTIONS],
+            ang_vel_scale: 1.0,
+            joint_vel_scale: 1.0,
+            ..ObsConfig::default()
+        };
+        let mut builder = ObservationBuilder::new(config, 1).unwrap();
+        builder.reset(&[0], &Constant::new(0.0).inputs()).unwrap();
+        for step in 1..=7_u8 {
+            builder
+                .push(&Constant::new(f64::from(step)).inputs())
+                .unwrap();
+        }
+        let mut out = [0.0; PROPRIO_DIM];
+        builder.write_proprio(&[0.0; 3], &mut out).unwrap();
+        for age in 0..HISTORY_LEN {
+            let expected = (3 + age) as f64;
+            let frame = &out[age * ACTOR_FRAME_DIM..(age + 1) * ACTOR_FRAME_DIM];
+            assert!(frame.iter().all(|&x| x == expected), "age {age}: {frame:?}");
+        }
+    }
+}
