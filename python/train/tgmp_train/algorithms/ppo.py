@@ -1,0 +1,190 @@
+"""Proximal policy optimisation with value clipping and a KL-adaptive learning rate (as rsl_rl).
+
+Per mini-batch: the clipped surrogate ``-min(r A, clip(r, 1 - e, 1 + e) A)``, the clipped value loss
+``max((V - R)^2, (V_old + clip(V - V_old, -e, e) - R)^2)``, minus the entropy bonus; one Adam step
+with the global gradient norm clipped. The learning rate is divided by 1.5 when the mean KL
+divergence between the old and new Gaussian exceeds twice the target, and multiplied by 1.5 when it
+falls below half of it. When an :class:`~tgmp_train.algorithms.amp.AMP` is given, each mini-batch
+also makes one discriminator step on its policy transitions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from tgmp_train.algorithms.amp import AMP
+from tgmp_train.algorithms.checks import check_finite, check_gradients
+from tgmp_train.modules.actor_critic import ActorCritic
+from tgmp_train.storage.rollout import MiniBatch, RolloutStorage
+
+
+@dataclass
+class PPOConfig:
+    """PPO hyperparameters (defaults: the paper's table "PPO Hyperparameters")."""
+
+    num_steps_per_env: int = 24
+    """Policy steps per robot and iteration: the batch is num_steps_per_env x num_envs (24 x 2048)."""
+    num_mini_batches: int = 4
+    """Mini-batches per epoch (12288 = 49152 / 4 in the paper)."""
+    num_learning_epochs: int = 5
+    """Passes over the batch per iteration."""
+    clip_param: float = 0.2
+    """Clip range of the probability ratio and of the value change."""
+    entropy_coef: float = 0.005
+    """Weight of the entropy bonus."""
+    value_loss_coef: float = 1.0
+    """Weight of the value loss."""
+    use_clipped_value_loss: bool = True
+    """Clip the value change per update as rsl_rl does."""
+    gamma: float = 0.99
+    """Discount factor."""
+    lam: float = 0.95
+    """GAE lambda."""
+    learning_rate: float = 1e-3
+    """Initial Adam learning rate."""
+    schedule: str = "adaptive"
+    """``adaptive`` (KL-driven) or ``fixed`` learning rate."""
+    desired_kl: float = 0.01
+    """Target KL divergence of the adaptive schedule."""
+    min_learning_rate: float = 1e-5
+    """Floor of the adaptive learning rate."""
+    max_learning_rate: float = 1e-2
+    """Ceiling of the adaptive learning rate."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip."""
+
+    def __post_init__(self) -> None:
+        if self.schedule not in ("adaptive", "fixed"):
+            raise ValueError(f"schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
+
+
+def gaussian_kl(
+    old_mean: torch.Tensor, old_std: torch.Tensor, mean: torch.Tensor, std: torch.Tensor
+) -> torch.Tensor:
+    """KL(old || new) of diagonal Gaussians, summed over action dimensions.
+
+    Args:
+        old_mean: (B, A). old_std: (B, A). mean: (B, A). std: (B, A).
+
+    Returns:
+        KL divergences, shape (B,).
+    """
+    return torch.sum(
+        torch.log(std / old_std)
+        + (old_std.square() + (old_mean - mean).square()) / (2.0 * std.square())
+        - 0.5,
+        dim=-1,
+    )
+
+
+class PPO:
+    """The PPO update of an :class:`ActorCritic`.
+
+    Args:
+        actor_critic: The networks.
+        config: Hyperparameters.
+        generator: Random generator of the mini-batch shuffles (CPU), for reproducible runs.
+    """
+
+    def __init__(
+        self, actor_critic: ActorCritic, config: PPOConfig, generator: torch.Generator | None = None
+    ) -> None:
+        self.actor_critic = actor_critic
+        self.config = config
+        self.learning_rate = config.learning_rate
+        self.optimizer = torch.optim.Adam(actor_critic.parameters(), lr=self.learning_rate)
+        self.generator = generator
+
+    def _adapt_learning_rate(self, kl: float) -> None:
+        cfg = self.config
+        if kl > 2.0 * cfg.desired_kl:
+            self.learning_rate = max(cfg.min_learning_rate, self.learning_rate / 1.5)
+        elif 0.0 < kl < 0.5 * cfg.desired_kl:
+            self.learning_rate = min(cfg.max_learning_rate, self.learning_rate * 1.5)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    def losses(self, batch: MiniBatch) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """The three PPO loss terms on one mini-batch.
+
+        Args:
+            batch: The mini-batch.
+
+        Returns:
+            ``surrogate``, ``value`` and ``entropy`` (scalars), and the per-row KL divergence
+            between the rollout policy and the current one, shape (B,) (no gradient).
+        """
+        cfg = self.config
+        ac = self.actor_critic
+        dist = ac.distribution(batch.proprio, batch.height_scan, batch.privileged)
+        log_probs = dist.log_prob(batch.actions).sum(dim=-1)
+        values = ac.evaluate(batch.proprio, batch.height_scan, batch.privileged)
+        ratio = torch.exp(log_probs - batch.old_log_probs)
+        surrogate = -torch.min(
+            ratio * batch.advantages,
+            torch.clamp(ratio, 1.0 - cfg.clip_param, 1.0 + cfg.clip_param) * batch.advantages,
+        ).mean()
+        if cfg.use_clipped_value_loss:
+            clipped = batch.old_values + (values - batch.old_values).clamp(-cfg.clip_param, cfg.clip_param)
+            value_loss = torch.max(
+                (values - batch.returns).square(), (clipped - batch.returns).square()
+            ).mean()
+        else:
+            value_loss = (values - batch.returns).square().mean()
+        entropy = dist.entropy().sum(dim=-1).mean()
+        with torch.no_grad():
+            kl = gaussian_kl(batch.old_mean, batch.old_std, dist.mean, dist.stddev)
+        return {"surrogate": surrogate, "value": value_loss, "entropy": entropy}, kl
+
+    def update(self, storage: RolloutStorage, amp: AMP | None = None) -> dict[str, float]:
+        """Runs the epochs of mini-batch updates on a full buffer (returns already computed).
+
+        Args:
+            storage: The rollout buffer after :meth:`RolloutStorage.compute_returns`.
+            amp: Discriminator to train on the same mini-batches, or None.
+
+        Returns:
+            Means over the mini-batches: ``loss/surrogate``, ``loss/value``, ``loss/entropy``,
+            ``policy/kl``, ``policy/learning_rate``, ``policy/std``, and the discriminator's
+            ``disc/*`` statistics when ``amp`` is given.
+
+        Raises:
+            NonFiniteError: A loss term or a gradient is NaN or inf (names which).
+        """
+        cfg = self.config
+        sums: dict[str, float] = {}
+        count = 0
+        for batch in storage.mini_batches(cfg.num_mini_batches, cfg.num_learning_epochs, self.generator):
+            terms, kl = self.losses(batch)
+            for name, value in terms.items():
+                check_finite(f"PPO loss term '{name}'", value)
+            mean_kl = float(kl.mean())
+            if cfg.schedule == "adaptive":
+                self._adapt_learning_rate(mean_kl)
+            loss = (
+                terms["surrogate"]
+                + cfg.value_loss_coef * terms["value"]
+                - cfg.entropy_coef * terms["entropy"]
+            )
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            check_gradients("actor-critic", self.actor_critic.named_parameters())
+            nn.utils.clip_grad_norm_(self.actor_critic.parameters(), cfg.max_grad_norm)
+            self.optimizer.step()
+            stats = {f"loss/{name}": value.item() for name, value in terms.items()}
+            stats["policy/kl"] = mean_kl
+            if amp is not None:
+                for name, value in amp.update(
+                    batch.expert_state, batch.next_expert_state, batch.height_scan
+                ).items():
+                    stats[f"disc/{name}"] = value
+            for name, value in stats.items():
+                sums[name] = sums.get(name, 0.0) + value
+            count += 1
+        result = {name: total / count for name, total in sums.items()}
+        result["policy/learning_rate"] = self.learning_rate
+        result["policy/std"] = self.actor_critic.std.mean().item()
+        return result

@@ -1,0 +1,200 @@
+"""Asymmetric actor-critic with a height-scan CNN in the actor and a Gaussian policy.
+
+Actor input: the terrain embedding ``f_cnn^p(h_t)`` of the 9 x 7 scan (the same architecture as the
+T-GMP CVAE's terrain CNN, :class:`tgmp_train.modules.cvae.TerrainEncoder`), joined with
+``[O_t, c_t]`` (423) and, for the privileged experts only, the privileged observations. The actor
+MLP [512, 256, 128] (ELU) outputs the action mean; the standard deviation is a learnable
+per-joint parameter (state independent).
+
+Critic input: ``[O_t, c_t]``, the raw height scan (63) and the privileged observations; MLP
+[512, 256, 128] (ELU) to one value. The privileged observations arrive in SI units (torques,
+contact forces, accelerations): they are standardised by running statistics
+(:meth:`ActorCritic.update_normalization`, called by the runner on every rollout step) wherever
+they enter a network.
+
+The deployed policy is :meth:`ActorCritic.act_inference` (the mean), the function that
+:mod:`tgmp_train.export` writes to ONNX.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+from torch.distributions import Normal
+
+from tgmp_train.modules.cvae import CVAEConfig, TerrainEncoder
+from tgmp_train.modules.discriminator import EmpiricalNormalization
+
+
+def mlp(in_dim: int, hidden_dims: Sequence[int], out_dim: int) -> nn.Sequential:
+    """ELU multilayer perceptron.
+
+    Args:
+        in_dim: Input size.
+        hidden_dims: Hidden layer sizes.
+        out_dim: Output size (linear output layer).
+
+    Returns:
+        The network, mapping (B, in_dim) to (B, out_dim).
+    """
+    layers: list[nn.Module] = []
+    for width in hidden_dims:
+        layers += [nn.Linear(in_dim, width), nn.ELU()]
+        in_dim = width
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """The policy mean: height-scan CNN + MLP.
+
+    Args:
+        proprio_dim: Size of ``[O_t, c_t]`` (423).
+        scan_shape: Height-scan grid (9, 7).
+        privileged_dim: Privileged inputs of the actor (0 for the deployable policy).
+        num_actions: Action size (26).
+        hidden_dims: MLP hidden layers.
+        scan_encoder: Sizes of the terrain CNN (the CVAE's :class:`CVAEConfig` fields
+            ``conv_channels`` and ``terrain_embedding_dim``; the CVAE's defaults when omitted).
+    """
+
+    def __init__(
+        self,
+        proprio_dim: int,
+        scan_shape: tuple[int, int],
+        privileged_dim: int,
+        num_actions: int,
+        hidden_dims: Sequence[int],
+        scan_encoder: CVAEConfig | None = None,
+    ) -> None:
+        super().__init__()
+        sizes = scan_encoder or CVAEConfig()
+        self.proprio_dim = proprio_dim
+        self.scan_shape = scan_shape
+        self.privileged_dim = privileged_dim
+        self.scan_encoder = TerrainEncoder(scan_shape, sizes.conv_channels, sizes.terrain_embedding_dim)
+        embed_dim = sizes.terrain_embedding_dim
+        self.net = mlp(proprio_dim + embed_dim + privileged_dim, hidden_dims, num_actions)
+
+    def forward(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Action mean.
+
+        Args:
+            proprio: ``[O_t, c_t]``, shape (B, 423).
+            height_scan: Flattened scan, shape (B, 63).
+            privileged: Privileged observations, shape (B, P); used only when the actor has
+                ``privileged_dim > 0``.
+
+        Returns:
+            Action mean, shape (B, 26).
+        """
+        parts = [proprio, self.scan_encoder(height_scan.reshape(-1, *self.scan_shape))]
+        if self.privileged_dim > 0:
+            if privileged is None:
+                raise ValueError(f"this actor takes privileged observations of size {self.privileged_dim}")
+            parts.append(privileged)
+        return self.net(torch.cat(parts, dim=-1))
+
+
+class ActorCritic(nn.Module):
+    """Gaussian actor and value critic.
+
+    Args:
+        proprio_dim: Size of ``[O_t, c_t]`` (423).
+        scan_shape: Height-scan grid (9, 7); the critic takes the flattened scan.
+        privileged_dim: Size P of the privileged observations (critic input).
+        num_actions: Action size (26).
+        actor_privileged: Whether the actor also sees the privileged observations (privileged experts).
+        actor_hidden_dims: Actor MLP hidden layers ([512, 256, 128]).
+        critic_hidden_dims: Critic MLP hidden layers ([512, 256, 128]).
+        init_noise_std: Initial standard deviation of every action dimension.
+    """
+
+    def __init__(
+        self,
+        proprio_dim: int,
+        scan_shape: tuple[int, int],
+        privileged_dim: int,
+        num_actions: int,
+        actor_privileged: bool = False,
+        actor_hidden_dims: Sequence[int] = (512, 256, 128),
+        critic_hidden_dims: Sequence[int] = (512, 256, 128),
+        init_noise_std: float = 1.0,
+    ) -> None:
+        super().__init__()
+        if init_noise_std <= 0.0:
+            raise ValueError(f"init_noise_std must be positive, got {init_noise_std}")
+        self.num_actions = num_actions
+        self.actor_privileged = actor_privileged
+        self.actor = Actor(
+            proprio_dim, scan_shape, privileged_dim if actor_privileged else 0, num_actions, actor_hidden_dims
+        )
+        scan_dim = scan_shape[0] * scan_shape[1]
+        self.critic = mlp(proprio_dim + scan_dim + privileged_dim, critic_hidden_dims, 1)
+        self.log_std = nn.Parameter(torch.full((num_actions,), math.log(init_noise_std)))
+        self.privileged_normalizer = EmpiricalNormalization(privileged_dim)
+
+    @torch.no_grad()
+    def update_normalization(self, privileged: torch.Tensor) -> None:
+        """Merges a batch of privileged observations into their running statistics.
+
+        Args:
+            privileged: (B, P), SI units.
+        """
+        self.privileged_normalizer.update(privileged)
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Per-joint action standard deviation, shape (26,)."""
+        return self.log_std.exp()
+
+    def distribution(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor
+    ) -> Normal:
+        """The action distribution.
+
+        Args:
+            proprio: (B, 423). height_scan: (B, 63). privileged: (B, P).
+
+        Returns:
+            A diagonal Gaussian with batch shape (B, 26).
+        """
+        mean = self.actor(proprio, height_scan, self._actor_privileged(privileged))
+        return Normal(mean, self.std.expand_as(mean))
+
+    def _actor_privileged(self, privileged: torch.Tensor | None) -> torch.Tensor | None:
+        if not self.actor_privileged or privileged is None:
+            return None
+        return self.privileged_normalizer(privileged)
+
+    def act_inference(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Deterministic action (the mean), as deployed.
+
+        Args:
+            proprio: (B, 423). height_scan: (B, 63). privileged: (B, P), privileged experts only.
+
+        Returns:
+            Actions, shape (B, 26).
+        """
+        return self.actor(proprio, height_scan, self._actor_privileged(privileged))
+
+    def evaluate(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor
+    ) -> torch.Tensor:
+        """State value.
+
+        Args:
+            proprio: (B, 423). height_scan: (B, 63). privileged: (B, P).
+
+        Returns:
+            Values, shape (B,).
+        """
+        features = torch.cat([proprio, height_scan, self.privileged_normalizer(privileged)], dim=-1)
+        return self.critic(features).squeeze(-1)

@@ -1,0 +1,178 @@
+"""The MuJoCo Kuavo environment (``tgmp_train.envs.KuavoEnv``) behind the runner's VecEnv protocol.
+
+:class:`KuavoVecEnv` only re-packs what :class:`~tgmp_train.envs.KuavoEnv` returns:
+
+- ``proprio`` = ``EnvObs.proprio`` (N, 423), ``height_scan`` (N, 63), ``expert_state`` (N, 64);
+- ``privileged`` = the privileged extras at the end of ``EnvObs.critic`` (N, ``PRIVILEGED_DIM``)
+  (the critic network takes ``proprio`` and the scan itself);
+- ``reward`` = the environment's total, whose term table was scaled by the group weights
+  (:func:`group_weighted_config`): ``w1 r_task + w2 r_reg + w4 r_foothold``;
+- ``next_expert_state`` = ``info["expert_state_next"]``; ``log`` = ``info["log"]``.
+
+:meth:`KuavoVecEnv.policy_contract` writes the ``tgmp.contract`` of the configuration: gains,
+``q0`` and action scale from the robot config, scales and clips from the environment's
+``tgmp.ObservationBuilder`` (the runtime's own observation code) and the pattern and clip of its
+``tgmp.HeightScanner``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import torch
+
+from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.envs.config import POLICY_JOINTS
+from tgmp_train.envs.kuavo_env import PRIVILEGED_DIM, EnvObs
+from tgmp_train.export import CONTRACT_VERSION, FRAME_TERMS
+from tgmp_train.runners.on_policy import RewardWeights
+from tgmp_train.runners.protocol import Observations, StepResult
+
+#: Group of each environment reward term in the paper's total reward; every other term is ``reg``.
+TERM_GROUPS: dict[str, str] = {
+    "lin_vel_tracking": "task",
+    "ang_vel_tracking": "task",
+    "foothold_toe": "foothold",
+    "foothold_sole": "foothold",
+}
+#: Clip of actions written into the contract: the environment applies actions unclipped.
+ACTION_CLIP: float = 100.0
+
+
+def group_weighted_config(cfg: EnvConfig, weights: RewardWeights) -> EnvConfig:
+    """A copy of ``cfg`` whose reward table is multiplied by the group weights w1, w2, w4.
+
+    Args:
+        cfg: Environment configuration.
+        weights: Group weights (``task``, ``reg``, ``foothold`` are used here).
+
+    Returns:
+        The scaled copy (``cfg`` is left unchanged).
+    """
+    cfg = copy.deepcopy(cfg)
+    group_weight = {"task": weights.task, "reg": weights.reg, "foothold": weights.foothold}
+    table = cfg.rewards.weights
+    for f in dataclasses.fields(table):
+        scale = group_weight[TERM_GROUPS.get(f.name, "reg")]
+        setattr(table, f.name, getattr(table, f.name) * scale)
+    return cfg
+
+
+class KuavoVecEnv:
+    """Adapter of :class:`KuavoEnv` to :class:`~tgmp_train.runners.protocol.VecEnv`.
+
+    Args:
+        env: The environment (already built and reset).
+    """
+
+    def __init__(self, env: KuavoEnv) -> None:
+        self.env = env
+        self.num_envs = env.num_envs
+        self.num_privileged_obs = PRIVILEGED_DIM
+        self.step_dt = float(env.dt)
+        self.max_episode_length = math.ceil(env.cfg.termination.episode_length / env.dt)
+        self.device = env.device
+        self.reward_scale = self.step_dt if env.cfg.rewards.scale_by_dt else 1.0
+
+    @classmethod
+    def build(cls, cfg: EnvConfig, weights: RewardWeights, device: str = "cpu") -> KuavoVecEnv:
+        """Builds the environment with the group weights applied to its reward table.
+
+        Args:
+            cfg: Environment configuration.
+            weights: Reward-group weights.
+            device: Torch device of the returned tensors.
+
+        Returns:
+            The adapted environment.
+        """
+        return cls(KuavoEnv(group_weighted_config(cfg, weights), device=device))
+
+    @staticmethod
+    def _obs(obs: EnvObs) -> Observations:
+        return Observations(
+            proprio=obs.proprio,
+            height_scan=obs.height_scan,
+            privileged=obs.critic[:, -PRIVILEGED_DIM:],
+            expert_state=obs.expert_state,
+        )
+
+    def reset(self) -> Observations:
+        """See :meth:`VecEnv.reset`."""
+        return self._obs(self.env.reset())
+
+    def step(self, actions: torch.Tensor) -> StepResult:
+        """See :meth:`VecEnv.step`."""
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        return StepResult(
+            obs=self._obs(obs),
+            reward=reward,
+            dones=terminated | truncated,
+            time_outs=truncated,
+            next_expert_state=info["expert_state_next"],
+            log=info["log"],
+        )
+
+    def policy_contract(self) -> dict:
+        """See :meth:`VecEnv.policy_contract`."""
+        env, robot = self.env, self.env.cfg.robot
+        obs_cfg = env.obs_builder.config
+        scales = {
+            "base_ang_vel": obs_cfg["ang_vel_scale"],
+            "projected_gravity": obs_cfg["gravity_scale"],
+            "joint_pos": obs_cfg["joint_pos_scale"],
+            "joint_vel": obs_cfg["joint_vel_scale"],
+            "last_action": obs_cfg["last_action_scale"],
+        }
+        clip = float(obs_cfg["clip"])
+        x_min, y_min = env.scanner.offset
+        nx, ny = env.scanner.shape
+        return {
+            "version": CONTRACT_VERSION,
+            "joint_names": list(POLICY_JOINTS),
+            "q0": [float(v) for v in robot.q0],
+            "action_scale": float(robot.action_scale),
+            "action_clip": ACTION_CLIP,
+            "kp": [float(v) for v in robot.kp],
+            "kd": [float(v) for v in robot.kd],
+            "policy_dt": self.step_dt,
+            "observation": {
+                "history_len": 5,
+                "frame": [
+                    {"name": name, "size": size, "scale": float(scales[name]), "clip": clip}
+                    for name, size in FRAME_TERMS
+                ],
+                "command_scale": [float(v) for v in obs_cfg["command_scale"]],
+                "command_clip": clip,
+            },
+            "height_scan": {
+                "nx": int(nx),
+                "ny": int(ny),
+                "resolution": float(env.scanner.resolution),
+                "x_min": float(x_min),
+                "y_min": float(y_min),
+                "clip": [float(v) for v in env.scanner.clip],
+            },
+        }
+
+    def terrain_of(self, index: int) -> tuple[str, dict, int]:
+        """The terrain robot ``index`` is on now (training grid).
+
+        Args:
+            index: Robot index.
+
+        Returns:
+            Kind, generator parameters and generator seed of its tile.
+        """
+        env, terrain = self.env, self.env.cfg.terrain
+        row, col = int(env.row[index]), int(env.col[index])
+        kind = env.grid.col_kinds[col]
+        levels = terrain.levels[kind]
+        params = dict(levels[min(row, len(levels) - 1)])
+        return kind, params, terrain.seed + row * env.grid.num_cols + col
+
+    def close(self) -> None:
+        """Releases the physics thread pool."""
+        self.env.close()

@@ -1,0 +1,424 @@
+"""The on-policy training loop: rollouts, style rewards, PPO + discriminator updates, logging, checkpoints.
+
+One iteration collects ``num_steps_per_env`` steps of every robot. At each step the runner
+
+1. samples actions from the Gaussian policy,
+2. steps the environment, checks every returned tensor for NaN/inf (naming the tensor or term),
+3. scores the transition ``(s_t, s_t+1 | h_t)`` with the discriminator (when style is on) and adds
+   the style reward and the runner-side constraint terms to the environment's reward:
+   ``r = [w1 r_task + w2 r_reg + w4 r_foothold]_env + w3 r_amp (+ w_c r_constraint)``,
+4. bootstraps time-outs with the stored value (``r += gamma V(s_t)`` where the episode was truncated).
+
+Then GAE, the PPO epochs (each mini-batch also trains the discriminator) and the logs. TensorBoard
+gets every reward term as ``reward/<name>`` (mean per step, as the environment weighted it), the
+style reward ``reward/amp`` (before w3), ``reward/total``, the discriminator's scores
+on expert and policy data, the losses, KL, learning rate, std, episode statistics and steps per
+second.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from tgmp_train.algorithms.amp import AMP
+from tgmp_train.algorithms.checks import check_finite
+from tgmp_train.algorithms.ppo import PPO, PPOConfig
+from tgmp_train.modules.actor_critic import ActorCritic
+from tgmp_train.runners.protocol import (
+    EXPERT_STATE_DIM,
+    NUM_ACTIONS,
+    PROPRIO_DIM,
+    SCAN_DIM,
+    SCAN_SHAPE,
+    Observations,
+    VecEnv,
+)
+from tgmp_train.storage.rollout import RolloutStorage
+
+#: A reward term the runner computes itself from the reached expert state s_t+1, shape (N, 64) -> (N,).
+StateReward = Callable[[torch.Tensor], torch.Tensor]
+
+
+@dataclass
+class RewardWeights:
+    """Weights of the reward groups in the total reward. ``task``, ``reg`` and ``foothold`` are
+    applied by the environment (its factory scales the environment's term table by group),
+    ``amp`` and ``constraint`` by the runner."""
+
+    task: float = 1.0
+    """w1, on the environment's ``task`` terms (velocity tracking)."""
+    reg: float = 1.0
+    """w2, on the environment's ``reg`` terms (regularisation and termination)."""
+    amp: float = 4.0
+    """w3, on the style reward (in [0, 1]); the paper does not publish its w_i: 4 puts the style
+    maximum at half the tracking maximum (5 + 3)."""
+    foothold: float = 1.0
+    """w4, on the environment's ``foothold`` terms (r_toe + r_sole); 0 removes the foothold penalty."""
+    constraint: float = 1.0
+    """Weight of the runner-side constraint terms (privileged experts' CoM / arm balance)."""
+
+
+@dataclass
+class RunnerConfig:
+    """The training loop around the update rules."""
+
+    max_iterations: int = 1500
+    """PPO iterations to run (each collects num_steps_per_env x num_envs transitions)."""
+    save_interval: int = 100
+    """Iterations between checkpoints (the last iteration is always saved)."""
+    log_dir: Path = Path("runs/policy")
+    """Directory of the TensorBoard events and the checkpoints ``model_<iteration>.pt``."""
+    seed: int = 0
+    """Seed of Python's and torch's generators (the environment takes its own seed)."""
+    device: str = "cpu"
+    """Torch device of the networks (``cpu``, ``cuda``)."""
+    resume: Path | None = None
+    """Checkpoint to resume from (networks, optimisers, learning rate, iteration)."""
+    progress: bool = True
+    """Show a tqdm progress bar."""
+    torch_threads: int = 0
+    """Intra-op threads of torch on the CPU; 0 keeps torch's default."""
+    tensorboard: bool = True
+    """Write TensorBoard events to log_dir."""
+
+
+@dataclass
+class PolicyConfig:
+    """Actor-critic architecture."""
+
+    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    """Actor MLP hidden layers (paper: [512, 256, 128])."""
+    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    """Critic MLP hidden layers (paper: [512, 256, 128])."""
+    init_noise_std: float = 1.0
+    """Initial action standard deviation."""
+    actor_privileged: bool = False
+    """Feed the privileged observations to the actor too (privileged experts only: not deployable)."""
+
+
+#: Finished episodes over which episode length and return are averaged (as rsl_rl).
+EPISODE_WINDOW: int = 100
+
+
+class _EpisodeTracker:
+    """Running return and length of every robot's episode; means over the last finished ones."""
+
+    def __init__(self, num_envs: int, device: torch.device) -> None:
+        self.returns = torch.zeros(num_envs, device=device)
+        self.lengths = torch.zeros(num_envs, device=device)
+        self.finished_returns: deque[float] = deque(maxlen=EPISODE_WINDOW)
+        self.finished_lengths: deque[float] = deque(maxlen=EPISODE_WINDOW)
+        self.count = 0
+
+    def add(self, rewards: torch.Tensor, dones: torch.Tensor) -> None:
+        self.returns += rewards
+        self.lengths += 1
+        ended = dones.nonzero().squeeze(-1)
+        if ended.numel():
+            self.finished_returns.extend(self.returns[ended].tolist())
+            self.finished_lengths.extend(self.lengths[ended].tolist())
+            self.count += int(ended.numel())
+            self.returns[ended] = 0.0
+            self.lengths[ended] = 0.0
+
+    def stats(self) -> dict[str, float]:
+        if not self.finished_lengths:
+            return {}
+        return {
+            "episode/length": float(np.mean(self.finished_lengths)),
+            "episode/return": float(np.mean(self.finished_returns)),
+            "episode/count": float(self.count),
+        }
+
+
+def seed_everything(seed: int) -> torch.Generator:
+    """Seeds Python's and torch's global generators (NumPy code takes explicit ``Generator`` seeds).
+
+    Args:
+        seed: The seed.
+
+    Returns:
+        A CPU torch generator seeded from it (mini-batch shuffles, expert draws).
+    """
+    random.seed(seed)
+    torch.manual_seed(seed)
+    return torch.Generator().manual_seed(seed)
+
+
+def check_observations(where: str, obs: Observations, num_envs: int, num_privileged: int) -> None:
+    """Checks shapes and finiteness of a batch of observations.
+
+    Args:
+        where: Which call produced it (for the message).
+        obs: The observations.
+        num_envs: Expected N.
+        num_privileged: Expected P.
+
+    Raises:
+        ValueError: A tensor has the wrong shape (names it and the expected shape).
+        NonFiniteError: A tensor holds NaN or inf (names it).
+    """
+    expected = {
+        "proprio": (num_envs, PROPRIO_DIM),
+        "height_scan": (num_envs, SCAN_DIM),
+        "privileged": (num_envs, num_privileged),
+        "expert_state": (num_envs, EXPERT_STATE_DIM),
+    }
+    for name, shape in expected.items():
+        tensor = getattr(obs, name)
+        if tuple(tensor.shape) != shape:
+            raise ValueError(
+                f"observation '{name}' from {where} has shape {tuple(tensor.shape)}, expected {shape}"
+            )
+        check_finite(f"observation '{name}' from {where}", tensor)
+
+
+class OnPolicyRunner:
+    """PPO (+ AMP) training of an :class:`ActorCritic` on a :class:`VecEnv`.
+
+    Args:
+        env: The environment.
+        policy: Architecture.
+        ppo: PPO hyperparameters.
+        weights: Reward-group weights.
+        runner: Loop settings.
+        amp: The discriminator and its expert source, or None for no style reward (Baseline RL).
+        state_rewards: Runner-side reward terms on s_t+1 (group ``constraint``), by name.
+    """
+
+    def __init__(
+        self,
+        env: VecEnv,
+        policy: PolicyConfig,
+        ppo: PPOConfig,
+        weights: RewardWeights,
+        runner: RunnerConfig,
+        amp: AMP | None = None,
+        state_rewards: Mapping[str, StateReward] | None = None,
+    ) -> None:
+        self.env = env
+        self.cfg = runner
+        self.weights = weights
+        self.device = torch.device(runner.device)
+        self.generator = seed_everything(runner.seed)
+        if runner.torch_threads > 0:
+            torch.set_num_threads(runner.torch_threads)
+        self.actor_critic = ActorCritic(
+            PROPRIO_DIM,
+            SCAN_SHAPE,
+            env.num_privileged_obs,
+            NUM_ACTIONS,
+            actor_privileged=policy.actor_privileged,
+            actor_hidden_dims=policy.actor_hidden_dims,
+            critic_hidden_dims=policy.critic_hidden_dims,
+            init_noise_std=policy.init_noise_std,
+        ).to(self.device)
+        self.ppo = PPO(self.actor_critic, ppo, self.generator)
+        self.amp = amp
+        if amp is not None:
+            amp.disc.to(self.device)
+        self.state_rewards = dict(state_rewards or {})
+        self.storage = RolloutStorage(
+            ppo.num_steps_per_env,
+            env.num_envs,
+            PROPRIO_DIM,
+            SCAN_DIM,
+            env.num_privileged_obs,
+            EXPERT_STATE_DIM,
+            NUM_ACTIONS,
+            self.device,
+        )
+        self.iteration = 0
+        self.history: list[dict[str, float]] = []
+        self._writer: SummaryWriter | None = None
+        if runner.resume is not None:
+            self.load(runner.resume)
+
+    def _to_device(self, obs: Observations) -> Observations:
+        return Observations(
+            obs.proprio.to(self.device),
+            obs.height_scan.to(self.device),
+            obs.privileged.to(self.device),
+            obs.expert_state.to(self.device),
+        )
+
+    @torch.no_grad()
+    def _collect(self, obs: Observations, episodes: _EpisodeTracker) -> tuple[Observations, dict[str, float]]:
+        env, ac, storage = self.env, self.actor_critic, self.storage
+        gamma = self.ppo.config.gamma
+        sums: dict[str, float] = {}
+        policy_scores: list[float] = []
+        storage.clear()
+        for _ in range(storage.num_steps):
+            ac.update_normalization(obs.privileged)
+            dist = ac.distribution(obs.proprio, obs.height_scan, obs.privileged)
+            actions = dist.sample()
+            log_probs = dist.log_prob(actions).sum(dim=-1)
+            values = ac.evaluate(obs.proprio, obs.height_scan, obs.privileged)
+            result = env.step(actions.to(env.device))
+            next_obs = self._to_device(result.obs)
+            check_observations("env.step", next_obs, env.num_envs, env.num_privileged_obs)
+            next_state = result.next_expert_state.to(self.device)
+            check_finite("next_expert_state from env.step", next_state)
+            dones = result.dones.to(self.device)
+            time_outs = result.time_outs.to(self.device)
+
+            rewards = result.reward.to(self.device)
+            if not bool(torch.isfinite(rewards).all()):
+                bad = sorted(k for k, v in result.log.items() if not math.isfinite(v))
+                check_finite(f"reward from env.step (non-finite logged terms: {bad})", rewards)
+            if self.amp is not None:
+                style, scores = self.amp.reward(obs.expert_state, next_state, obs.height_scan)
+                check_finite("style reward r_amp", style)
+                rewards = rewards + self.weights.amp * env.reward_scale * style
+                sums["reward/amp"] = sums.get("reward/amp", 0.0) + style.mean().item()
+                policy_scores.append(scores.mean().item())
+            for name, fn in self.state_rewards.items():
+                term = self.weights.constraint * env.reward_scale * fn(next_state)
+                check_finite(f"constraint reward term '{name}'", term)
+                rewards = rewards + term
+                sums[f"reward/{name}"] = sums.get(f"reward/{name}", 0.0) + term.mean().item()
+            sums["reward/total"] = sums.get("reward/total", 0.0) + rewards.mean().item()
+            for key, value in result.log.items():
+                sums[key] = sums.get(key, 0.0) + float(value)
+            episodes.add(rewards, dones)
+            rewards = rewards + gamma * values * time_outs.float()
+            storage.add(
+                proprio=obs.proprio,
+                height_scan=obs.height_scan,
+                privileged=obs.privileged,
+                expert_state=obs.expert_state,
+                next_expert_state=next_state,
+                actions=actions,
+                mean=dist.mean,
+                std=dist.stddev,
+                log_probs=log_probs,
+                values=values,
+                rewards=rewards,
+                dones=dones,
+            )
+            obs = next_obs
+        last_values = ac.evaluate(obs.proprio, obs.height_scan, obs.privileged)
+        storage.compute_returns(last_values, gamma, self.ppo.config.lam)
+        steps = storage.num_steps
+        stats = {key: value / steps for key, value in sums.items()}
+        if policy_scores:
+            stats["disc/rollout_policy_score"] = float(np.mean(policy_scores))
+        return obs, stats
+
+    def learn(self, num_iterations: int | None = None) -> list[dict[str, float]]:
+        """Runs training iterations, logging each and saving checkpoints.
+
+        Args:
+            num_iterations: Iterations to run from the current one; ``RunnerConfig.max_iterations``
+                when None.
+
+        Returns:
+            The logged statistics of every iteration run by this call, in order.
+
+        Raises:
+            NonFiniteError: An observation, reward term, loss or gradient went NaN/inf.
+        """
+        total = self.cfg.max_iterations if num_iterations is None else num_iterations
+        if self.cfg.tensorboard and self._writer is None:
+            self._writer = SummaryWriter(log_dir=str(self.cfg.log_dir))
+        obs = self._to_device(self.env.reset())
+        check_observations("env.reset", obs, self.env.num_envs, self.env.num_privileged_obs)
+        episodes = _EpisodeTracker(self.env.num_envs, self.device)
+        start = self.iteration
+        run: list[dict[str, float]] = []
+        bar = tqdm(range(start, start + total), disable=not self.cfg.progress, desc="train", unit="it")
+        for it in bar:
+            t0 = time.perf_counter()
+            self.actor_critic.train()
+            obs, stats = self._collect(obs, episodes)
+            t1 = time.perf_counter()
+            stats.update(self.ppo.update(self.storage, self.amp))
+            t2 = time.perf_counter()
+            stats.update(episodes.stats())
+            steps = self.storage.num_steps * self.env.num_envs
+            stats["perf/steps_per_second"] = steps / (t2 - t0)
+            stats["perf/collection_time"] = t1 - t0
+            stats["perf/learn_time"] = t2 - t1
+            self.iteration = it + 1
+            stats["iteration"] = float(self.iteration)
+            run.append(stats)
+            self.history.append(stats)
+            if self._writer is not None:
+                for key, value in stats.items():
+                    if key != "iteration":
+                        self._writer.add_scalar(key, value, self.iteration)
+            postfix = {"sps": f"{stats['perf/steps_per_second']:.0f}"}
+            if "episode/length" in stats:
+                postfix["ep_len"] = f"{stats['episode/length']:.0f}"
+            bar.set_postfix(postfix)
+            if self.iteration % self.cfg.save_interval == 0 or it == start + total - 1:
+                self.save(self.cfg.log_dir / f"model_{self.iteration}.pt")
+        if self._writer is not None:
+            self._writer.flush()
+        return run
+
+    def close(self) -> None:
+        """Closes the TensorBoard writer."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def save(self, path: Path) -> None:
+        """Writes a checkpoint.
+
+        Args:
+            path: Destination ``.pt`` file (parent directories are created).
+        """
+        path.parent.mkdir(parents=True, exist_ok=True)
+        state = {
+            "iteration": self.iteration,
+            "actor_critic": self.actor_critic.state_dict(),
+            "optimizer": self.ppo.optimizer.state_dict(),
+            "learning_rate": self.ppo.learning_rate,
+            "actor_privileged": self.actor_critic.actor_privileged,
+            "num_privileged_obs": self.env.num_privileged_obs,
+            "policy_contract": self.env.policy_contract(),
+            "torch_rng": torch.get_rng_state(),
+            "generator": self.generator.get_state(),
+        }
+        if self.amp is not None:
+            state["discriminator"] = self.amp.disc.state_dict()
+            state["disc_optimizer"] = self.amp.optimizer.state_dict()
+        torch.save(state, path)
+
+    def load(self, path: Path) -> None:
+        """Restores a checkpoint written by :meth:`save` (networks, optimisers, iteration).
+
+        Args:
+            path: The ``.pt`` file.
+
+        Raises:
+            FileNotFoundError: No such file.
+            KeyError: The checkpoint lacks the discriminator this runner trains.
+        """
+        state = torch.load(path, map_location=self.device, weights_only=False)
+        self.actor_critic.load_state_dict(state["actor_critic"])
+        self.ppo.optimizer.load_state_dict(state["optimizer"])
+        self.ppo.learning_rate = float(state["learning_rate"])
+        for group in self.ppo.optimizer.param_groups:
+            group["lr"] = self.ppo.learning_rate
+        self.iteration = int(state["iteration"])
+        torch.set_rng_state(state["torch_rng"])
+        self.generator.set_state(state["generator"])
+        if self.amp is not None:
+            if "discriminator" not in state:
+                raise KeyError(f"checkpoint {path} holds no discriminator, but this run trains one")
+            self.amp.disc.load_state_dict(state["discriminator"])
+            self.amp.optimizer.load_state_dict(state["disc_optimizer"])

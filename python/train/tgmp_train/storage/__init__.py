@@ -1,0 +1,1 @@
+"""tgmp_train.storage."""

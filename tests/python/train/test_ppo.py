@@ -1,0 +1,182 @@
+"""PPO update, GAE and the rollout buffer (tgmp_train.algorithms.ppo, tgmp_train.storage.rollout)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from tgmp_train.algorithms.checks import NonFiniteError, check_finite
+from tgmp_train.algorithms.ppo import PPO, PPOConfig, gaussian_kl
+from tgmp_train.modules.actor_critic import ActorCritic
+from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM, SCAN_SHAPE
+from tgmp_train.storage.rollout import RolloutStorage
+from torch.distributions import Normal, kl_divergence
+
+
+@pytest.fixture(autouse=True)
+def _single_thread():
+    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_gae_matches_the_discounted_sum_of_td_errors() -> None:
+    gen = torch.Generator().manual_seed(0)
+    steps, envs, gamma, lam = 7, 3, 0.9, 0.8
+    storage = RolloutStorage(steps, envs, 2, 1, 1, 1, 1)
+    rewards = torch.randn(steps, envs, generator=gen)
+    values = torch.randn(steps, envs, generator=gen)
+    dones = torch.rand(steps, envs, generator=gen) < 0.3
+    last = torch.randn(envs, generator=gen)
+    z = torch.zeros(envs, 1)
+    for t in range(steps):
+        storage.add(
+            proprio=torch.zeros(envs, 2),
+            height_scan=z,
+            privileged=z,
+            expert_state=z,
+            next_expert_state=z,
+            actions=z,
+            mean=z,
+            std=z,
+            log_probs=torch.zeros(envs),
+            values=values[t],
+            rewards=rewards[t],
+            dones=dones[t],
+        )
+    storage.compute_returns(last, gamma, lam)
+
+    r, v, d = rewards.numpy(), values.numpy(), dones.numpy().astype(float)
+    next_v = np.concatenate([v[1:], last.numpy()[None]])
+    delta = r + gamma * (1 - d) * next_v - v
+    adv = np.zeros_like(r)
+    for t in range(steps):  # A_t = sum_l (gamma lam)^l delta_{t+l}, cut after the first done
+        factor = 1.0
+        for k in range(t, steps):
+            adv[t] += factor * delta[k]
+            factor *= gamma * lam * (1 - d[k])
+    np.testing.assert_allclose(storage.returns.numpy(), adv + v, rtol=1e-5, atol=1e-5)
+    normalised = (adv - adv.mean()) / (adv.std(ddof=1) + 1e-8)
+    np.testing.assert_allclose(storage.advantages.numpy(), normalised, rtol=1e-4, atol=1e-5)
+
+
+def test_mini_batches_cover_the_buffer_once_per_epoch() -> None:
+    storage = RolloutStorage(4, 6, 1, 1, 1, 1, 1)
+    storage.proprio.copy_(torch.arange(24.0).reshape(4, 6, 1))
+    batches = list(storage.mini_batches(3, 2, torch.Generator().manual_seed(0)))
+    assert len(batches) == 6 and all(b.proprio.shape == (8, 1) for b in batches)
+    for epoch in (batches[:3], batches[3:]):
+        seen = torch.cat([b.proprio[:, 0] for b in epoch]).sort().values
+        assert torch.equal(seen, torch.arange(24.0))
+    with pytest.raises(ValueError, match="5 equal"):
+        next(storage.mini_batches(5, 1))
+
+
+def test_gaussian_kl_matches_torch_distributions() -> None:
+    gen = torch.Generator().manual_seed(1)
+    m0, m1 = torch.randn(5, 4, generator=gen), torch.randn(5, 4, generator=gen)
+    s0, s1 = torch.rand(5, 4, generator=gen) + 0.1, torch.rand(5, 4, generator=gen) + 0.1
+    expected = kl_divergence(Normal(m0, s0), Normal(m1, s1)).sum(-1)
+    assert torch.allclose(gaussian_kl(m0, s0, m1, s1), expected, atol=1e-6)
+
+
+def test_adaptive_learning_rate_follows_the_kl() -> None:
+    ac = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,))
+    ppo = PPO(ac, PPOConfig())
+    ppo._adapt_learning_rate(0.05)  # > 2 x 0.01
+    assert ppo.learning_rate == pytest.approx(1e-3 / 1.5)
+    ppo._adapt_learning_rate(0.001)  # < 0.01 / 2
+    ppo._adapt_learning_rate(0.001)
+    assert ppo.learning_rate == pytest.approx(1e-3 * 1.5)
+    ppo._adapt_learning_rate(0.01)
+    assert ppo.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * 1.5)
+
+
+def _best(proprio: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return target[0] + 0.3 * torch.tanh(proprio[:, :NUM_ACTIONS] @ target[1:])
+
+
+def _bandit_rollout(
+    ac: ActorCritic, storage: RolloutStorage, target: torch.Tensor, gen: torch.Generator
+) -> float:
+    """One-step episodes: reward = -|a - a*(o)|^2 / 26, a*(o) = c + 0.3 tanh(W o) for random o."""
+    n = storage.num_envs
+    storage.clear()
+    for _ in range(storage.num_steps):
+        proprio = torch.randn(n, PROPRIO_DIM, generator=gen)
+        scan = 0.1 * torch.randn(n, SCAN_DIM, generator=gen)
+        priv = torch.zeros(n, 2)
+        with torch.no_grad():
+            dist = ac.distribution(proprio, scan, priv)
+            actions = dist.sample()
+            values = ac.evaluate(proprio, scan, priv)
+        best = _best(proprio, target)
+        rewards = -(actions - best).square().mean(-1)
+        z = torch.zeros(n, 64)
+        storage.add(
+            proprio=proprio,
+            height_scan=scan,
+            privileged=priv,
+            expert_state=z,
+            next_expert_state=z,
+            actions=actions,
+            mean=dist.mean,
+            std=dist.stddev,
+            log_probs=dist.log_prob(actions).sum(-1),
+            values=values,
+            rewards=rewards,
+            dones=torch.ones(n, dtype=torch.bool),
+        )
+    storage.compute_returns(torch.zeros(n), 0.99, 0.95)
+    with torch.no_grad():  # how good the deterministic policy is on fresh observations
+        proprio = torch.randn(512, PROPRIO_DIM, generator=gen)
+        mean = ac.act_inference(proprio, torch.zeros(512, SCAN_DIM), torch.zeros(512, 2))
+        return -(mean - _best(proprio, target)).square().mean().item()
+
+
+def test_ppo_improves_a_constructed_bandit() -> None:
+    torch.manual_seed(0)
+    gen = torch.Generator().manual_seed(0)
+    target = 0.6 * torch.randn(1 + NUM_ACTIONS, NUM_ACTIONS, generator=gen) / NUM_ACTIONS**0.5
+    target[0] = 0.6 * torch.sign(torch.randn(NUM_ACTIONS, generator=gen))
+    ac = ActorCritic(
+        PROPRIO_DIM,
+        SCAN_SHAPE,
+        2,
+        NUM_ACTIONS,
+        actor_hidden_dims=(64,),
+        critic_hidden_dims=(64,),
+        init_noise_std=0.5,
+    )
+    ppo = PPO(ac, PPOConfig(num_steps_per_env=4), torch.Generator().manual_seed(0))
+    storage = RolloutStorage(4, 128, PROPRIO_DIM, SCAN_DIM, 2, 64, NUM_ACTIONS)
+    scores = []
+    for _ in range(25):
+        scores.append(_bandit_rollout(ac, storage, target, gen))
+        stats = ppo.update(storage)
+        assert np.isfinite(list(stats.values())).all()
+    # The deterministic policy's error falls to well under half of its initial value.
+    assert -scores[-1] < 0.5 * -scores[0], scores
+    assert stats["policy/kl"] >= 0.0
+
+
+def test_nan_in_a_loss_is_named() -> None:
+    ac = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,))
+    storage = RolloutStorage(2, 4, PROPRIO_DIM, SCAN_DIM, 2, 64, NUM_ACTIONS)
+    storage.step = 2
+    storage.std.fill_(1.0)
+    storage.returns[1, 2] = float("nan")
+    with pytest.raises(NonFiniteError, match="PPO loss term 'value'"):
+        PPO(ac, PPOConfig(num_mini_batches=1, num_learning_epochs=1)).update(storage)
+
+
+def test_check_finite_reports_the_first_bad_entry() -> None:
+    x = torch.zeros(3, 4)
+    x[1, 2] = float("inf")
+    x[2, 0] = float("nan")
+    with pytest.raises(
+        NonFiniteError, match=r"reward term 'x' is not finite in 2 of 12 entries \(first at index \(1, 2\)"
+    ):
+        check_finite("reward term 'x'", x)

@@ -1,0 +1,182 @@
+"""The on-policy runner: AMP plumbing, logging, checkpoints, NaN diagnosis.
+
+These tests drive the runner with ``tgmp_train.runners.testing.LinearTrackingEnv``, a constructed
+environment with the project's observation sizes (NOT the robot): the runner's behaviour, not the
+robot's, is what is checked here. The real Kuavo environment is exercised in test_configs.py.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from tgmp_train.algorithms.amp import AMP, AMPConfig, DecoderExpertSource
+from tgmp_train.algorithms.checks import NonFiniteError
+from tgmp_train.algorithms.constraints import (
+    ArmBalanceConstraint,
+    CoMConstraint,
+    base_height_above_soles,
+    hand_span,
+)
+from tgmp_train.algorithms.ppo import PPOConfig
+from tgmp_train.modules.cvae import TGMPCVAE, CVAEConfig
+from tgmp_train.modules.discriminator import Discriminator
+from tgmp_train.runners.experts import CVAEPrior
+from tgmp_train.runners.on_policy import OnPolicyRunner, PolicyConfig, RewardWeights, RunnerConfig
+from tgmp_train.runners.protocol import MotionPrior, StepResult, VecEnv
+from tgmp_train.runners.testing import LinearTrackingEnv
+
+SMALL_POLICY = PolicyConfig(actor_hidden_dims=(32,), critic_hidden_dims=(32,))
+SMALL_PPO = PPOConfig(num_steps_per_env=8, num_mini_batches=2, num_learning_epochs=2)
+SMALL_AMP = AMPConfig(learning_rate=1e-3, hidden_dims=(32,), scan_embed_dim=8)
+
+
+@pytest.fixture(autouse=True)
+def _single_thread():
+    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _prior() -> CVAEPrior:
+    """An (untrained) T-GMP CVAE with the test environment's joint range as limits."""
+    torch.manual_seed(0)
+    cvae = TGMPCVAE(CVAEConfig(horizon=6), torch.zeros(64), torch.ones(64), -torch.ones(26), torch.ones(26))
+    return CVAEPrior(cvae, torch.Generator().manual_seed(0))
+
+
+def _runner(tmp_path: Path, env: VecEnv | None = None, **kwargs) -> OnPolicyRunner:
+    env = env or LinearTrackingEnv(num_envs=8, max_episode_length=20)
+    disc = Discriminator(hidden_dims=SMALL_AMP.hidden_dims, conditioned=True, scan_embed_dim=8)
+    amp = AMP(disc, DecoderExpertSource(_prior(), torch.Generator().manual_seed(0)), SMALL_AMP)
+    cfg = RunnerConfig(log_dir=tmp_path / "run", save_interval=2, progress=False, **kwargs)
+    return OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardWeights(), cfg, amp)
+
+
+def test_the_test_env_and_the_prior_satisfy_the_protocols() -> None:
+    assert isinstance(LinearTrackingEnv(), VecEnv)
+    assert isinstance(_prior(), MotionPrior)
+    windows = _prior().generate(torch.zeros(5, 63))
+    assert windows.shape == (5, 6, 64)
+
+
+def test_amp_runner_trains_the_discriminator_and_logs_every_group(tmp_path: Path) -> None:
+    runner = _runner(tmp_path)
+    history = runner.learn(6)
+    runner.close()
+    last = history[-1]
+    for key in (
+        "reward/lin_vel_tracking",
+        "reward/foothold_toe",
+        "reward/amp",
+        "reward/total",
+        "disc/expert_score",
+        "disc/policy_score",
+        "disc/grad_penalty",
+        "loss/surrogate",
+        "loss/value",
+        "policy/kl",
+        "policy/learning_rate",
+        "perf/steps_per_second",
+    ):
+        assert key in last, key
+    # The policy's transitions are nothing like the decoder's: the discriminator learns to score
+    # them below the expert ones, and the style reward follows.
+    assert last["disc/expert_score"] > last["disc/policy_score"] + 0.5
+    assert history[-1]["reward/amp"] < history[0]["reward/amp"]
+    # TensorBoard holds the same scalars.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tmp_path / "run"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"reward/amp", "disc/expert_score", "policy/kl", "perf/steps_per_second"} <= tags
+    assert len(events.Scalars("reward/total")) == 6
+
+
+def test_checkpoint_resume_restores_networks_and_iteration(tmp_path: Path) -> None:
+    runner = _runner(tmp_path)
+    runner.learn(2)
+    checkpoint = tmp_path / "run" / "model_2.pt"
+    assert checkpoint.exists()
+    resumed = _runner(tmp_path / "b", resume=checkpoint)
+    assert resumed.iteration == 2
+    for a, b in zip(runner.actor_critic.parameters(), resumed.actor_critic.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(
+        runner.amp.disc.state_dict().values(), resumed.amp.disc.state_dict().values(), strict=True
+    ):
+        assert torch.equal(a, b)
+    assert resumed.ppo.learning_rate == runner.ppo.learning_rate
+    resumed.learn(1)
+    assert resumed.iteration == 3 and (tmp_path / "b" / "run" / "model_3.pt").exists()
+
+
+class _NaNEnv(LinearTrackingEnv):
+    """Injects a NaN into one tensor of one step."""
+
+    def __init__(self, where: str, at_step: int = 3) -> None:
+        super().__init__(num_envs=4, max_episode_length=50)
+        self.where, self.at_step, self.count = where, at_step, 0
+
+    def step(self, actions: torch.Tensor) -> StepResult:
+        result = super().step(actions)
+        self.count += 1
+        if self.count == self.at_step:
+            if self.where == "reward":
+                result.reward[1] = float("nan")
+                result.log = {**result.log, "reward/joint_acc": float("nan")}
+            else:
+                getattr(result.obs, self.where)[2, 1] = float("nan")
+        return result
+
+
+@pytest.mark.parametrize(
+    ("where", "message"),
+    [
+        ("privileged", r"observation 'privileged' from env.step .* index \(2, 1\)"),
+        ("expert_state", r"observation 'expert_state' from env.step"),
+        ("reward", r"reward from env.step \(non-finite logged terms: \['reward/joint_acc'\]\)"),
+    ],
+)
+def test_nan_stops_training_with_a_diagnosis(tmp_path: Path, where: str, message: str) -> None:
+    runner = _runner(tmp_path, env=_NaNEnv(where), tensorboard=False)
+    with pytest.raises(NonFiniteError, match=message):
+        runner.learn(1)
+
+
+def test_constraint_terms_reward_the_intended_postures() -> None:
+    state = torch.zeros(3, 64)
+    state[:, 52 + 2] = state[:, 55 + 2] = -torch.tensor([0.85, 0.78, 0.70])  # sole z below the base
+    state[:, 58 + 1], state[:, 61 + 1] = torch.tensor([0.3, 0.5, 0.6]), -torch.tensor([0.3, 0.5, 0.6])
+    assert torch.allclose(base_height_above_soles(state), torch.tensor([0.85, 0.78, 0.70]))
+    assert torch.allclose(hand_span(state), torch.tensor([0.6, 1.0, 1.2]))
+    com = CoMConstraint(target_height=0.78).reward(state)
+    assert com.argmax() == 1 and com[1] == pytest.approx(1.0)
+    arms = ArmBalanceConstraint(target_span=1.0).reward(state)
+    assert arms[0] < 0.1 and arms[1] == pytest.approx(1.0) and arms[2] == pytest.approx(1.0)
+
+
+def test_runner_adds_constraint_terms(tmp_path: Path) -> None:
+    env = LinearTrackingEnv(num_envs=4, max_episode_length=20)
+    cfg = RunnerConfig(log_dir=tmp_path, progress=False, tensorboard=False)
+    height = base_height_above_soles(env.reset().expert_state).mean().item()
+    com = CoMConstraint(target_height=height, sigma=10.0)
+    runner = OnPolicyRunner(
+        env, SMALL_POLICY, SMALL_PPO, RewardWeights(constraint=2.0), cfg, None, {"com": com.reward}
+    )
+    stats = runner.learn(1)[-1]
+    assert 1.0 * env.reward_scale < stats["reward/com"] <= 2.0 * env.reward_scale
+    assert "reward/amp" not in stats
+
+
+def test_episode_statistics_count_whole_episodes(tmp_path: Path) -> None:
+    # No joint bound can be reached: every episode times out after exactly 5 steps.
+    env = LinearTrackingEnv(num_envs=3, max_episode_length=5, joint_bound=1e9)
+    cfg = RunnerConfig(log_dir=tmp_path, progress=False, tensorboard=False)
+    stats = OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardWeights(), cfg).learn(2)[-1]
+    assert stats["episode/length"] == 5.0
+    assert stats["episode/count"] == 3 * (2 * SMALL_PPO.num_steps_per_env // 5)
