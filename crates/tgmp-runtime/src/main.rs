@@ -1,3 +1,323 @@
-//! The tgmp control loop (being written).
+//! The `tgmp-runtime` binary: the control loop, the perception process, replay and checks.
+//!
+//! Everything that can be refused (config, URDF, policy file, contract) is checked before any
+//! service is opened, so a bad setup exits non-zero before a single command is sent.
 
-fn main() {}
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Arg, ArgAction, ArgMatches, Command, value_parser};
+
+use tgmp_runtime::config::RuntimeConfig;
+use tgmp_runtime::contract::PolicyContract;
+use tgmp_runtime::controller::Controller;
+use tgmp_runtime::ipc::perception::run_perception;
+use tgmp_runtime::ipc::{RunOptions, run};
+use tgmp_runtime::policy::Policy;
+use tgmp_runtime::replay::{META_CONFIG, META_CONTRACT, META_POLICY, replay};
+use tgmp_runtime::robot::RobotLimits;
+use tgmp_runtime::state_machine::{Mode, fault};
+
+/// Exit code of a setup error (config, URDF, policy, contract).
+const EXIT_SETUP: u8 = 2;
+/// Exit code of a runtime error (services, log).
+const EXIT_RUNTIME: u8 = 1;
+/// Exit code of a replay whose actions differ from the log with the logged policy.
+const EXIT_REPLAY_DIFFERS: u8 = 3;
+
+fn cli() -> Command {
+    let config = || {
+        Arg::new("config")
+            .long("config")
+            .short('c')
+            .value_parser(value_parser!(PathBuf))
+            .help("runtime TOML config")
+    };
+    Command::new("tgmp-runtime")
+        .about("The tgmp deployment runtime: ONNX policy, safety state machine, iceoryx2 services, MCAP logs.")
+        .subcommand(
+            Command::new("run")
+                .about("Run the control loop")
+                .arg(config().required(true))
+                .arg(
+                    Arg::new("ticks")
+                        .long("ticks")
+                        .value_parser(value_parser!(u64))
+                        .help("stop after this many ticks (default: until Ctrl-C)"),
+                )
+                .arg(
+                    Arg::new("log")
+                        .long("log")
+                        .value_parser(value_parser!(PathBuf))
+                        .help("MCAP log file (overrides log.path)"),
+                )
+                .arg(Arg::new("verbose").long("verbose").short('v').action(ArgAction::SetTrue)),
+        )
+        .subcommand(
+            Command::new("check")
+                .about("Load the config, robot and policy, check the contract, print it")
+                .arg(config().required(true)),
+        )
+        .subcommand(
+            Command::new("replay")
+                .about("Feed a log's inputs through the pipeline again")
+                .arg(Arg::new("log").required(true).value_parser(value_parser!(PathBuf)))
+                .arg(
+                    Arg::new("policy")
+                        .long("policy")
+                        .value_parser(value_parser!(PathBuf))
+                        .help("another policy to run instead of the logged one"),
+                )
+                .arg(
+                    Arg::new("out")
+                        .long("out")
+                        .required(true)
+                        .value_parser(value_parser!(PathBuf))
+                        .help("MCAP file for the replayed run"),
+                ),
+        )
+        .subcommand(
+            Command::new("perception")
+                .about("Run the perception process: points in, elevation maps out")
+                .arg(config())
+                .arg(
+                    Arg::new("count")
+                        .long("count")
+                        .value_parser(value_parser!(u64))
+                        .help("stop after publishing this many maps"),
+                ),
+        )
+        .subcommand(
+            Command::new("contract-template")
+                .about("Print the Kuavo 4Pro default policy contract (JSON) with uniform gains")
+                .arg(Arg::new("kp").long("kp").default_value("100.0").value_parser(value_parser!(f64)))
+                .arg(Arg::new("kd").long("kd").default_value("2.0").value_parser(value_parser!(f64)))
+                .arg(
+                    Arg::new("action-scale")
+                        .long("action-scale")
+                        .default_value("0.25")
+                        .value_parser(value_parser!(f64)),
+                ),
+        )
+}
+
+fn main() -> ExitCode {
+    // iceoryx2 warns on stderr when no config file exists; keep stderr for real problems.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let matches = cli().get_matches();
+    match matches.subcommand() {
+        Some(("run", m)) => cmd_run(m),
+        Some(("check", m)) => cmd_check(m),
+        Some(("replay", m)) => cmd_replay(m),
+        Some(("perception", m)) => cmd_perception(m),
+        Some(("contract-template", m)) => cmd_template(m),
+        _ => {
+            print_overview();
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn print_overview() {
+    let config = RuntimeConfig::default();
+    println!(
+        "tgmp-runtime {}: the tgmp deployment runtime",
+        env!("CARGO_PKG_VERSION")
+    );
+    println!();
+    println!("Subcommands:");
+    println!("  run --config FILE [--ticks N] [--log OUT.mcap]   the control loop");
+    println!(
+        "  check --config FILE                              check config, robot, policy contract"
+    );
+    println!(
+        "  replay LOG.mcap [--policy P.onnx] --out NEW.mcap replay a log through the pipeline"
+    );
+    println!("  perception [--config FILE] [--count N]           points -> elevation maps");
+    println!("  contract-template [--kp --kd --action-scale]     print a default policy contract");
+    println!();
+    println!("Services (iceoryx2 publish-subscribe):");
+    let s = &config.services;
+    for (name, what) in [
+        (&s.robot_state, "RobotState, robot -> runtime"),
+        (&s.robot_command, "RobotCommand, runtime -> robot"),
+        (&s.points, "PointCloud, LiDAR -> perception"),
+        (&s.elevation, "ElevationMap, perception -> runtime"),
+        (&s.operator, "OperatorCommand, operator -> runtime"),
+        (&s.status, "RuntimeStatus, runtime -> anyone"),
+    ] {
+        println!("  {name:<28} {what}");
+    }
+    println!();
+    println!(
+        "Defaults: policy at {} Hz, watchdog {} s, stale map {} s -> {:?}, robot {}",
+        config.rates.policy_hz,
+        config.safety.state_timeout_s,
+        config.safety.map_timeout_s,
+        config.safety.stale_map_action,
+        config.robot_urdf.display()
+    );
+    println!();
+    println!("No bundled sim2sim recording or trained policy ships yet, so there is no built-in");
+    println!("demo run; `tgmp-runtime run --config FILE` needs a policy exported with a contract.");
+}
+
+/// Config, robot and policy, checked against each other; an error message on failure.
+fn load_setup(config_path: &Path) -> Result<(RuntimeConfig, RobotLimits, Policy), String> {
+    let config = RuntimeConfig::from_file(config_path).map_err(|e| e.to_string())?;
+    let limits = RobotLimits::from_urdf_file(&config.robot_urdf).map_err(|e| e.to_string())?;
+    let policy = Policy::load(&config.policy).map_err(|e| e.to_string())?;
+    policy.contract().check(&limits, &config).map_err(|e| {
+        format!(
+            "policy {}: contract does not fit: {e}",
+            config.policy.display()
+        )
+    })?;
+    Ok((config, limits, policy))
+}
+
+fn setup_error(message: &str) -> ExitCode {
+    eprintln!("tgmp-runtime: {message}");
+    ExitCode::from(EXIT_SETUP)
+}
+
+fn cmd_run(m: &ArgMatches) -> ExitCode {
+    let Some(path) = m.get_one::<PathBuf>("config") else {
+        return setup_error("--config is required");
+    };
+    let (mut config, limits, policy) = match load_setup(path) {
+        Ok(setup) => setup,
+        Err(e) => return setup_error(&e),
+    };
+    if let Some(log) = m.get_one::<PathBuf>("log") {
+        config.log.path = log.clone();
+    }
+    let contract = policy.contract().clone();
+    let mut metadata = BTreeMap::new();
+    metadata.insert(
+        META_CONFIG.to_owned(),
+        toml::to_string(&config).unwrap_or_default(),
+    );
+    metadata.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
+    metadata.insert(META_POLICY.to_owned(), config.policy.display().to_string());
+    let mut controller = match Controller::new(&config, &contract, limits, policy) {
+        Ok(c) => c,
+        Err(e) => return setup_error(&e.to_string()),
+    };
+    let options = RunOptions {
+        max_ticks: m.get_one::<u64>("ticks").copied(),
+        verbose: m.get_flag("verbose"),
+    };
+    match run(&config, &mut controller, &options, metadata) {
+        Ok(s) => {
+            let mode = Mode::from_u32(s.final_mode).map_or("unknown", Mode::name);
+            let faults: Vec<_> = fault::names(s.seen_faults).collect();
+            println!(
+                "tgmp-runtime: {} ticks, {} commands, final mode {mode}, faults seen [{}], {} deadline misses, max tick {:.1} us",
+                s.ticks,
+                s.commands,
+                faults.join(", "),
+                s.deadline_misses,
+                s.max_tick_ns as f64 / 1e3
+            );
+            if let Some(log) = s.log {
+                println!(
+                    "tgmp-runtime: log {} messages, {} dropped",
+                    log.messages, log.drops
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("tgmp-runtime: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+fn cmd_check(m: &ArgMatches) -> ExitCode {
+    let Some(path) = m.get_one::<PathBuf>("config") else {
+        return setup_error("--config is required");
+    };
+    match load_setup(path) {
+        Ok((config, _, policy)) => {
+            println!(
+                "policy {} fits robot {}",
+                config.policy.display(),
+                config.robot_urdf.display()
+            );
+            println!("{}", policy.contract_json());
+            ExitCode::SUCCESS
+        }
+        Err(e) => setup_error(&e),
+    }
+}
+
+fn cmd_replay(m: &ArgMatches) -> ExitCode {
+    let (Some(log), Some(out)) = (m.get_one::<PathBuf>("log"), m.get_one::<PathBuf>("out")) else {
+        return setup_error("LOG and --out are required");
+    };
+    let policy = m.get_one::<PathBuf>("policy");
+    match replay(log, policy.map(PathBuf::as_path), out) {
+        Ok(s) => {
+            println!(
+                "replay: {} ticks, {} with the policy, {} bit-identical, {} mode mismatches, {} policy mismatches, max |diff| {:e}",
+                s.ticks,
+                s.policy_ticks,
+                s.identical,
+                s.mode_mismatches,
+                s.policy_mismatches,
+                s.max_abs_diff
+            );
+            if let Some(t) = s.first_difference {
+                println!("replay: first differing tick {t}");
+            }
+            if policy.is_none() && !s.bit_identical() {
+                eprintln!("replay: the logged policy did not reproduce the logged actions");
+                return ExitCode::from(EXIT_REPLAY_DIFFERS);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => setup_error(&e.to_string()),
+    }
+}
+
+fn cmd_perception(m: &ArgMatches) -> ExitCode {
+    let config = match m.get_one::<PathBuf>("config") {
+        Some(path) => match RuntimeConfig::from_file(path) {
+            Ok(c) => c,
+            Err(e) => return setup_error(&e.to_string()),
+        },
+        None => RuntimeConfig::default(),
+    };
+    match run_perception(&config, m.get_one::<u64>("count").copied()) {
+        Ok(s) => {
+            println!(
+                "perception: {} clouds ({} rejected), {} points fused, {} maps published",
+                s.clouds, s.rejected, s.fused_points, s.published
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("tgmp-runtime perception: {e}");
+            ExitCode::from(EXIT_RUNTIME)
+        }
+    }
+}
+
+fn cmd_template(m: &ArgMatches) -> ExitCode {
+    let get = |k: &str| m.get_one::<f64>(k).copied().unwrap_or_default();
+    let contract = PolicyContract::kuavo_default(
+        vec![get("kp"); 26],
+        vec![get("kd"); 26],
+        get("action-scale"),
+    );
+    match contract.validate() {
+        Ok(()) => {
+            println!("{}", contract.to_json());
+            ExitCode::SUCCESS
+        }
+        Err(e) => setup_error(&e.to_string()),
+    }
+}

@@ -1,0 +1,141 @@
+"""Runtime latency figures: policy inference (tract vs onnxruntime vs torch, batch 1) and the
+per-stage latency of the control tick with its heap allocations (Rust bench ``tick_latency``).
+
+Usage:
+    .venv/bin/python benchmarks/bench_runtime.py [--ticks 10000] [--layers 512,256,128]
+
+The policy is a random MLP with the contract's interface (``crates/tgmp-runtime/tests/
+make_test_policy.py``), by default 486 -> 512 -> 256 -> 128 -> 26 with tanh. Needs the ``tgmp``
+module (maturin develop) and cargo; the Rust bench builds with ``CARGO_TARGET_DIR`` if set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import pathlib
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import tgmp
+import torch
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "crates" / "tgmp-runtime" / "tests" / "make_test_policy.py"
+
+
+def _builder():
+    spec = importlib.util.spec_from_file_location("make_test_policy", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _stats(ns: list[int]) -> str:
+    a = np.sort(np.asarray(ns, dtype=np.float64)) / 1e3
+    return f"p50 {np.percentile(a, 50):8.2f} us   p99 {np.percentile(a, 99):8.2f} us   max {a[-1]:9.2f} us"
+
+
+def _time(fn, runs: int) -> list[int]:
+    for _ in range(100):
+        fn()
+    out = []
+    for _ in range(runs):
+        t0 = time.perf_counter_ns()
+        fn()
+        out.append(time.perf_counter_ns() - t0)
+    return out
+
+
+def _torch_mlp(model: onnx.ModelProto) -> torch.nn.Module:
+    """The same MLP in torch, weights copied from the ONNX initializers."""
+    weights = {t.name: onnx.numpy_helper.to_array(t) for t in model.graph.initializer}
+    layers: list[torch.nn.Module] = []
+    k = 0
+    while f"w{k}" in weights:
+        w, b = weights[f"w{k}"], weights[f"b{k}"]
+        lin = torch.nn.Linear(w.shape[0], w.shape[1])
+        with torch.no_grad():
+            lin.weight.copy_(torch.from_numpy(w.T.copy()))
+            lin.bias.copy_(torch.from_numpy(b.copy()))
+        layers.append(lin)
+        if f"w{k + 1}" in weights:
+            layers.append(torch.nn.Tanh())
+        k += 1
+    return torch.nn.Sequential(*layers).eval()
+
+
+def main() -> None:
+    """Prints the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ticks", type=int, default=10_000)
+    parser.add_argument("--layers", default="512,256,128")
+    args = parser.parse_args()
+    layers = [int(w) for w in args.layers.split(",")]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = pathlib.Path(tmp) / "policy.onnx"
+        contract = tgmp.Policy.contract_template(kp=80.0, kd=2.0, action_scale=0.25)
+        model = _builder().build_policy(json.dumps(contract), seed=0, hidden=layers)
+        onnx.save(model, path)
+        print(f"policy: MLP 486 -> {' -> '.join(map(str, layers))} -> 26 (tanh), batch 1, {args.ticks} runs")
+
+        rng = np.random.default_rng(0)
+        proprio = rng.standard_normal((1, 423)).astype(np.float32)
+        scan = rng.standard_normal((1, 63)).astype(np.float32)
+        policy = tgmp.Policy.load(str(path))
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1
+        opts.inter_op_num_threads = 1
+        session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        torch.set_num_threads(1)
+        net = _torch_mlp(model)
+        x = torch.from_numpy(np.concatenate([proprio, scan], axis=1))
+        feeds = {"proprio": proprio, "height_scan": scan}
+        np.testing.assert_allclose(policy.run(proprio, scan), session.run(["action"], feeds)[0], atol=1e-5)
+        with torch.no_grad():
+            np.testing.assert_allclose(net(x).numpy(), session.run(["action"], feeds)[0], atol=1e-4)
+
+        runs = args.ticks
+        tract_ns = _time(lambda: policy.run(proprio, scan), runs)
+        ort_ns = _time(lambda: session.run(None, feeds), runs)
+        with torch.no_grad():
+            torch_ns = _time(lambda: net(x), runs)
+        print(f"tgmp.Policy.run (tract, via Python) {_stats(tract_ns)}")
+        print(f"onnxruntime (1 thread, via Python)  {_stats(ort_ns)}")
+        print(f"torch (1 thread, eager)             {_stats(torch_ns)}")
+
+        env = dict(os.environ)
+        bench = subprocess.run(
+            [
+                "cargo",
+                "bench",
+                "-q",
+                "-p",
+                "tgmp-runtime",
+                "--bench",
+                "tick_latency",
+                "--",
+                str(path),
+                str(args.ticks),
+            ],
+            cwd=ROOT,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        print("--- Rust control tick (crates/tgmp-runtime/benches/tick_latency.rs, release) ---")
+        print(bench.stdout.strip())
+        if bench.returncode != 0:
+            print(bench.stderr[-2000:])
+
+
+if __name__ == "__main__":
+    main()

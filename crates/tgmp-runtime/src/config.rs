@@ -1,0 +1,510 @@
+//! The runtime's TOML configuration.
+//!
+//! Every table rejects unknown keys (a typo is an error, not a silent default) and every field
+//! has a documented default, so an empty file is a complete configuration for the Kuavo 4Pro:
+//!
+//! ```toml
+//! robot-urdf = "assets/robots/kuavo_s45/kuavo_s45.urdf"
+//! policy = "policy.onnx"
+//!
+//! [rates]
+//! policy-hz = 50.0
+//!
+//! [safety]
+//! state-timeout-s = 0.05
+//! stale-map-action = "stand"   # or "damp"
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use tgmp_perception::ElevationMapConfig;
+
+/// Errors reading a configuration file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this schema (unknown key, wrong type...).
+    #[error("invalid config {path}: {source}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The TOML error, naming the key.
+        source: Box<toml::de::Error>,
+    },
+    /// A value is outside its allowed range.
+    #[error("invalid config value {key} = {value}: {reason}")]
+    Value {
+        /// The dotted key.
+        key: &'static str,
+        /// The value as written.
+        value: String,
+        /// What is allowed.
+        reason: &'static str,
+    },
+}
+
+/// The whole runtime configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct RuntimeConfig {
+    /// The robot's URDF, for joint order and position/effort limits. Relative paths are
+    /// relative to the config file's directory.
+    pub robot_urdf: PathBuf,
+    /// The exported ONNX policy (CONTRACTS section 5). Relative to the config file's directory.
+    pub policy: PathBuf,
+    /// Loop rates.
+    pub rates: RatesConfig,
+    /// Gains and timing of the non-policy modes.
+    pub gains: GainsConfig,
+    /// Safety thresholds and fault responses.
+    pub safety: SafetyConfig,
+    /// The 9 x 7 height-scan pattern (must equal the policy contract's).
+    pub height_scan: HeightScanConfig,
+    /// iceoryx2 service names (CONTRACTS section 6).
+    pub services: ServicesConfig,
+    /// MCAP logging.
+    pub log: LogConfig,
+    /// The perception process (`tgmp-runtime perception`).
+    pub perception: PerceptionConfig,
+}
+
+impl Default for RuntimeConfig {
+    fn default() -> Self {
+        Self {
+            robot_urdf: PathBuf::from("assets/robots/kuavo_s45/kuavo_s45.urdf"),
+            policy: PathBuf::from("policy.onnx"),
+            rates: RatesConfig::default(),
+            gains: GainsConfig::default(),
+            safety: SafetyConfig::default(),
+            height_scan: HeightScanConfig::default(),
+            services: ServicesConfig::default(),
+            log: LogConfig::default(),
+            perception: PerceptionConfig::default(),
+        }
+    }
+}
+
+/// Loop rates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct RatesConfig {
+    /// Control (policy) rate, Hz; `1 / policy-hz` must equal the contract's `policy_dt`.
+    pub policy_hz: f64,
+    /// Every how many ticks a status message is published (1 = every tick).
+    pub status_every_ticks: u32,
+}
+
+impl Default for RatesConfig {
+    fn default() -> Self {
+        Self {
+            policy_hz: 50.0,
+            status_every_ticks: 5,
+        }
+    }
+}
+
+/// Gains and timing of the modes the runtime drives without the policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct GainsConfig {
+    /// Time to interpolate from the measured pose to `q0` when standing up, s.
+    pub stand_duration_s: f64,
+    /// Velocity gain of the damping mode for every motor, N m s/rad.
+    pub damping_kd: f64,
+    /// Position and velocity gains of the two head joints (held at 0), N m/rad and N m s/rad.
+    pub head_kp: f64,
+    /// Velocity gain of the head joints, N m s/rad.
+    pub head_kd: f64,
+    /// Stand up automatically at the first valid robot state (otherwise wait for `Start`).
+    pub auto_stand: bool,
+    /// Walk automatically once standing is complete (otherwise wait for `Start`).
+    pub auto_walk: bool,
+}
+
+impl Default for GainsConfig {
+    fn default() -> Self {
+        Self {
+            stand_duration_s: 2.0,
+            damping_kd: 3.0,
+            head_kp: 20.0,
+            head_kd: 1.0,
+            auto_stand: true,
+            auto_walk: false,
+        }
+    }
+}
+
+/// What the runtime does when the elevation map goes stale while walking.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StaleMapAction {
+    /// Stop walking and stand at `q0`.
+    Stand,
+    /// Go to damping.
+    Damp,
+}
+
+/// Safety thresholds and fault responses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct SafetyConfig {
+    /// Watchdog: the longest time without a new robot state before damping, s.
+    pub state_timeout_s: f64,
+    /// The oldest elevation map the policy may walk on, s (receive-time based).
+    pub map_timeout_s: f64,
+    /// What to do when the map is stale (or its patch holds unknown cells) while walking.
+    pub stale_map_action: StaleMapAction,
+    /// Largest tilt of the base from upright (angle between base z and world z), rad.
+    pub max_tilt_rad: f64,
+    /// Largest magnitude of each velocity-command component `[v_x, v_y, w_z]` (m/s, m/s, rad/s);
+    /// larger commands are clamped.
+    pub max_velocity_command: [f64; 3],
+    /// Margin kept inside the URDF position limits when clamping targets, rad.
+    pub joint_limit_margin_rad: f64,
+    /// Fraction of the URDF effort limit the PD torque may reach before targets are clamped.
+    pub effort_limit_fraction: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            state_timeout_s: 0.05,
+            map_timeout_s: 0.5,
+            stale_map_action: StaleMapAction::Stand,
+            max_tilt_rad: 0.8,
+            max_velocity_command: [1.0, 0.5, 1.0],
+            joint_limit_margin_rad: 0.0,
+            effort_limit_fraction: 1.0,
+        }
+    }
+}
+
+/// The height-scan pattern (CONTRACTS section 2); the policy contract must carry the same one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct HeightScanConfig {
+    /// Smallest x of the grid in the yaw-aligned base frame, m.
+    pub x_min: f64,
+    /// Smallest y of the grid in the yaw-aligned base frame, m.
+    pub y_min: f64,
+    /// Spacing of the points, m.
+    pub resolution: f64,
+}
+
+impl Default for HeightScanConfig {
+    fn default() -> Self {
+        Self {
+            x_min: -0.1,
+            y_min: -0.3,
+            resolution: 0.1,
+        }
+    }
+}
+
+/// iceoryx2 service names (CONTRACTS section 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct ServicesConfig {
+    /// Robot state, robot -> runtime.
+    pub robot_state: String,
+    /// Motor commands, runtime -> robot.
+    pub robot_command: String,
+    /// LiDAR points, driver -> perception.
+    pub points: String,
+    /// Elevation map, perception -> runtime.
+    pub elevation: String,
+    /// Operator commands, operator -> runtime.
+    pub operator: String,
+    /// Runtime status, runtime -> anyone.
+    pub status: String,
+}
+
+impl Default for ServicesConfig {
+    fn default() -> Self {
+        Self {
+            robot_state: "tgmp/robot/state".into(),
+            robot_command: "tgmp/robot/command".into(),
+            points: "tgmp/perception/points".into(),
+            elevation: "tgmp/perception/elevation".into(),
+            operator: "tgmp/operator/command".into(),
+            status: "tgmp/runtime/status".into(),
+        }
+    }
+}
+
+/// MCAP logging.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct LogConfig {
+    /// Output file; empty disables logging. Relative to the working directory.
+    pub path: PathBuf,
+    /// Records the control thread may queue for the writer; beyond it records are dropped
+    /// (and counted), never waited for.
+    pub queue_capacity: usize,
+    /// Target uncompressed chunk size, bytes; a crash loses at most the open chunk.
+    pub chunk_bytes: u64,
+    /// Longest time a chunk stays open, s, so that a quiet log still reaches the disk.
+    pub max_chunk_age_s: f64,
+}
+
+impl Default for LogConfig {
+    fn default() -> Self {
+        Self {
+            path: PathBuf::new(),
+            queue_capacity: 4096,
+            chunk_bytes: 1 << 20,
+            max_chunk_age_s: 1.0,
+        }
+    }
+}
+
+/// The perception process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+pub struct PerceptionConfig {
+    /// Rate at which the elevation map is published, Hz.
+    pub publish_hz: f64,
+    /// The elevation map (`tgmp_perception::ElevationMapConfig`, table `[perception.map]`);
+    /// its cell count must fit one message (`GRID_CAPACITY`).
+    pub map: ElevationMapConfig,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            publish_hz: 20.0,
+            map: ElevationMapConfig::default(),
+        }
+    }
+}
+
+impl RuntimeConfig {
+    /// Reads and validates a configuration file; relative `robot-urdf` and `policy` paths are
+    /// resolved against the file's directory.
+    ///
+    /// # Errors
+    /// [`ConfigError::Read`] when the file cannot be read, [`ConfigError::Parse`] on invalid TOML
+    /// or an unknown key, [`ConfigError::Value`] on an out-of-range value.
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mut config = Self::from_toml_str(&text).map_err(|e| match e {
+            ConfigError::Parse { source, .. } => ConfigError::Parse {
+                path: path.to_owned(),
+                source,
+            },
+            other => other,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        for p in [&mut config.robot_urdf, &mut config.policy] {
+            if p.is_relative() {
+                *p = dir.join(&*p);
+            }
+        }
+        Ok(config)
+    }
+
+    /// Parses and validates a configuration from TOML text (paths are kept as written).
+    ///
+    /// # Errors
+    /// [`ConfigError::Parse`] on invalid TOML or an unknown key, [`ConfigError::Value`] on an
+    /// out-of-range value.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            path: PathBuf::from("<string>"),
+            source: Box::new(source),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The control period, s.
+    pub fn policy_dt(&self) -> f64 {
+        1.0 / self.rates.policy_hz
+    }
+
+    /// Checks the ranges of every numeric field.
+    ///
+    /// # Errors
+    /// [`ConfigError::Value`] naming the first bad key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn positive(key: &'static str, v: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Value {
+                    key,
+                    value: v.to_string(),
+                    reason: "must be a positive finite number",
+                })
+            }
+        }
+        fn non_negative(key: &'static str, v: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Value {
+                    key,
+                    value: v.to_string(),
+                    reason: "must be a non-negative finite number",
+                })
+            }
+        }
+        positive("rates.policy-hz", self.rates.policy_hz)?;
+        if self.rates.status_every_ticks == 0 {
+            return Err(ConfigError::Value {
+                key: "rates.status-every-ticks",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        positive("gains.stand-duration-s", self.gains.stand_duration_s)?;
+        non_negative("gains.damping-kd", self.gains.damping_kd)?;
+        non_negative("gains.head-kp", self.gains.head_kp)?;
+        non_negative("gains.head-kd", self.gains.head_kd)?;
+        positive("safety.state-timeout-s", self.safety.state_timeout_s)?;
+        positive("safety.map-timeout-s", self.safety.map_timeout_s)?;
+        positive("safety.max-tilt-rad", self.safety.max_tilt_rad)?;
+        for v in self.safety.max_velocity_command {
+            non_negative("safety.max-velocity-command", v)?;
+        }
+        non_negative(
+            "safety.joint-limit-margin-rad",
+            self.safety.joint_limit_margin_rad,
+        )?;
+        positive(
+            "safety.effort-limit-fraction",
+            self.safety.effort_limit_fraction,
+        )?;
+        positive("height-scan.resolution", self.height_scan.resolution)?;
+        if !(self.height_scan.x_min.is_finite() && self.height_scan.y_min.is_finite()) {
+            return Err(ConfigError::Value {
+                key: "height-scan.x-min",
+                value: format!("{}, {}", self.height_scan.x_min, self.height_scan.y_min),
+                reason: "x-min and y-min must be finite",
+            });
+        }
+        if self.log.queue_capacity == 0 {
+            return Err(ConfigError::Value {
+                key: "log.queue-capacity",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        if self.log.chunk_bytes == 0 {
+            return Err(ConfigError::Value {
+                key: "log.chunk-bytes",
+                value: "0".into(),
+                reason: "must be at least 1",
+            });
+        }
+        positive("log.max-chunk-age-s", self.log.max_chunk_age_s)?;
+        positive("perception.publish-hz", self.perception.publish_hz)?;
+        let cells = self
+            .perception
+            .map
+            .cells()
+            .map_err(|_| ConfigError::Value {
+                key: "perception.map",
+                value: format!("{:?}", self.perception.map),
+                reason: "is not a valid elevation-map configuration",
+            })?;
+        if cells.0 * cells.1 > crate::msg::GRID_CAPACITY {
+            return Err(ConfigError::Value {
+                key: "perception.map",
+                value: format!("{} x {} cells", cells.0, cells.1),
+                reason: "must have at most GRID_CAPACITY (65536) cells",
+            });
+        }
+        for name in [
+            &self.services.robot_state,
+            &self.services.robot_command,
+            &self.services.points,
+            &self.services.elevation,
+            &self.services.operator,
+            &self.services.status,
+        ] {
+            if name.is_empty() {
+                return Err(ConfigError::Value {
+                    key: "services",
+                    value: String::new(),
+                    reason: "service names must not be empty",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_default() {
+        assert_eq!(
+            RuntimeConfig::from_toml_str("").unwrap(),
+            RuntimeConfig::default()
+        );
+    }
+
+    #[test]
+    fn keys_are_kebab_case() {
+        let c = RuntimeConfig::from_toml_str(
+            "policy = \"p.onnx\"\n[rates]\npolicy-hz = 100.0\n[safety]\nstale-map-action = \"damp\"\n",
+        )
+        .unwrap();
+        assert_eq!(c.rates.policy_hz, 100.0);
+        assert_eq!(c.safety.stale_map_action, StaleMapAction::Damp);
+        assert_eq!(c.policy, PathBuf::from("p.onnx"));
+    }
+
+    #[test]
+    fn unknown_keys_are_errors() {
+        for text in [
+            "polcy = \"x\"",
+            "[rates]\npolicy_hz = 50.0",
+            "[safety]\nstale-map-action = \"run\"",
+            "[nope]",
+        ] {
+            let err = RuntimeConfig::from_toml_str(text).unwrap_err();
+            assert!(matches!(err, ConfigError::Parse { .. }), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn out_of_range_values_name_their_key() {
+        let err = RuntimeConfig::from_toml_str("[rates]\npolicy-hz = -5.0").unwrap_err();
+        assert!(err.to_string().contains("rates.policy-hz"), "{err}");
+        let err =
+            RuntimeConfig::from_toml_str("[perception.map]\nlength-x = 20.0\nlength-y = 20.0")
+                .unwrap_err();
+        assert!(err.to_string().contains("perception.map"), "{err}");
+    }
+
+    #[test]
+    fn relative_paths_follow_the_file() {
+        let dir = std::env::temp_dir().join(format!("tgmp-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("runtime.toml");
+        std::fs::write(
+            &file,
+            "policy = \"p.onnx\"\nrobot-urdf = \"/abs/robot.urdf\"\n",
+        )
+        .unwrap();
+        let c = RuntimeConfig::from_file(&file).unwrap();
+        assert_eq!(c.policy, dir.join("p.onnx"));
+        assert_eq!(c.robot_urdf, PathBuf::from("/abs/robot.urdf"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

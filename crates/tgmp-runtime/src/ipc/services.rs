@@ -1,0 +1,169 @@
+//! Opening the runtime's iceoryx2 publish-subscribe services with one shared set of settings.
+//!
+//! iceoryx2 refuses to open a service whose settings differ from the creator's, so every tgmp
+//! process (runtime, perception, simulator bridge, test publishers) opens its services through
+//! [`publisher`] and [`subscriber`]: a subscriber buffer of [`BUFFER`] samples that overwrites
+//! the oldest when full (a slow reader never blocks a writer), no history, and room for
+//! [`MAX_PUBLISHERS`] publishers and [`MAX_SUBSCRIBERS`] subscribers.
+
+use std::fmt::Debug;
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// Samples a subscriber buffers; older ones are overwritten.
+pub const BUFFER: usize = 8;
+/// Publishers a service admits.
+pub const MAX_PUBLISHERS: usize = 2;
+/// Subscribers a service admits.
+pub const MAX_SUBSCRIBERS: usize = 8;
+
+/// Errors opening a service or a port.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The node could not be created.
+    #[error("cannot create the iceoryx2 node: {0}")]
+    Node(Box<dyn std::error::Error + Send + Sync>),
+    /// The service name is invalid.
+    #[error("invalid service name `{name}`: {source}")]
+    Name {
+        /// The name.
+        name: String,
+        /// iceoryx2's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The service could not be opened or created (for example with incompatible settings or
+    /// another payload type).
+    #[error("cannot open service `{name}`: {source}")]
+    Open {
+        /// The name.
+        name: String,
+        /// iceoryx2's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// A port could not be created.
+    #[error("cannot create a port on `{name}`: {source}")]
+    Port {
+        /// The name.
+        name: String,
+        /// iceoryx2's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// Sending a sample failed.
+    #[error("cannot send on `{name}`: {source}")]
+    Send {
+        /// The name.
+        name: String,
+        /// iceoryx2's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// Receiving a sample failed.
+    #[error("cannot receive on `{name}`: {source}")]
+    Receive {
+        /// The name.
+        name: String,
+        /// iceoryx2's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+fn boxed(
+    e: impl std::error::Error + Send + Sync + 'static,
+) -> Box<dyn std::error::Error + Send + Sync> {
+    Box::new(e)
+}
+
+/// A node of the inter-process transport (`ipc::Service`) whose `wait` returns an error on
+/// SIGINT and SIGTERM.
+///
+/// # Errors
+/// [`ServiceError::Node`].
+pub fn node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
+    let node_name = NodeName::new(name).map_err(|e| ServiceError::Node(boxed(e)))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<ipc::Service>()
+        .map_err(|e| ServiceError::Node(boxed(e)))
+}
+
+fn open<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    ServiceError,
+> {
+    let service_name: ServiceName = name.try_into().map_err(|e| ServiceError::Name {
+        name: name.to_owned(),
+        source: boxed(e),
+    })?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .history_size(0)
+        .subscriber_max_buffer_size(BUFFER)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .open_or_create()
+        .map_err(|e| ServiceError::Open {
+            name: name.to_owned(),
+            source: boxed(e),
+        })
+}
+
+/// A publisher of `T` on the service `name`.
+///
+/// # Errors
+/// [`ServiceError`] naming the service.
+pub fn publisher<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<Publisher<ipc::Service, T, ()>, ServiceError> {
+    open::<T>(node, name)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| ServiceError::Port {
+            name: name.to_owned(),
+            source: boxed(e),
+        })
+}
+
+/// A subscriber of `T` on the service `name`.
+///
+/// # Errors
+/// [`ServiceError`] naming the service.
+pub fn subscriber<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<Subscriber<ipc::Service, T, ()>, ServiceError> {
+    open::<T>(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ServiceError::Port {
+            name: name.to_owned(),
+            source: boxed(e),
+        })
+}
+
+/// Loans a sample, copies `value` into it and sends it.
+///
+/// # Errors
+/// [`ServiceError::Send`] naming the service.
+pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(
+    publisher: &Publisher<ipc::Service, T, ()>,
+    name: &str,
+    value: &T,
+) -> Result<(), ServiceError> {
+    let err = |e: Box<dyn std::error::Error + Send + Sync>| ServiceError::Send {
+        name: name.to_owned(),
+        source: e,
+    };
+    let sample = publisher.loan_uninit().map_err(|e| err(boxed(e)))?;
+    sample
+        .write_payload(*value)
+        .send()
+        .map_err(|e| err(boxed(e)))?;
+    Ok(())
+}

@@ -1,0 +1,478 @@
+//! The MCAP logger: a handle for the control thread and a writer thread behind bounded queues.
+//!
+//! The control thread only moves fixed-size records into preallocated queue slots
+//! (`try_send`); when a queue is full the record is dropped and counted, never waited for.
+//! The writer thread encodes records to JSON and writes them into uncompressed MCAP chunks,
+//! closing a chunk when it reaches `log.chunk-bytes` or is older than `log.max-chunk-age-s`, so
+//! a crash loses at most the open chunk. Dropping the handle (or [`Logger::finish`]) lets the
+//! thread drain the queues and write the summary and footer.
+//!
+//! Elevation maps (64 KiB each) travel in their own short queue; a marker in the main queue
+//! keeps their order relative to everything else, which replay relies on.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use mcap::records::MessageHeader;
+
+use super::channels::{self, ChannelSpec, EVENTS_TOPIC, RUN_METADATA, TICK_TOPIC};
+use super::json;
+use crate::config::{LogConfig, ServicesConfig};
+use crate::controller::PolicyIo;
+use crate::msg::{ElevationMap, OperatorCommand, RobotCommand, RobotState, RuntimeStatus};
+use crate::state_machine::Transition;
+
+/// Maps the writer may hold queued at once.
+const MAP_QUEUE: usize = 8;
+
+/// Errors of the logger.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The output file could not be created.
+    #[error("cannot create log {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("MCAP write to {path} failed: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The mcap error.
+        source: mcap::McapError,
+    },
+    /// The writer thread could not be started.
+    #[error("cannot start the log writer thread: {0}")]
+    Thread(std::io::Error),
+    /// The writer thread panicked.
+    #[error("the log writer thread panicked")]
+    Panicked,
+}
+
+/// What a finished log holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LogSummary {
+    /// Messages written.
+    pub messages: u64,
+    /// Records dropped on full queues.
+    pub drops: u64,
+}
+
+/// One record of the main queue. Records are moved by value into preallocated queue slots:
+/// boxing the large variants would allocate on the control thread.
+#[derive(Debug, Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+enum Record {
+    State {
+        recv_ns: u64,
+        msg: RobotState,
+    },
+    Operator {
+        recv_ns: u64,
+        msg: OperatorCommand,
+    },
+    Command {
+        msg: RobotCommand,
+    },
+    Status {
+        msg: RuntimeStatus,
+    },
+    Tick {
+        time_ns: u64,
+        dt_s: f64,
+        tick: u64,
+        mode: u32,
+        io: Option<PolicyIo>,
+    },
+    Transition {
+        time_ns: u64,
+        t: Transition,
+    },
+    Map {
+        recv_ns: u64,
+        id: u64,
+    },
+}
+
+/// The control thread's handle of the logger. Every method returns at once.
+#[derive(Debug)]
+pub struct Logger {
+    records: Option<SyncSender<Record>>,
+    maps: Option<SyncSender<(u64, ElevationMap)>>,
+    next_map: u64,
+    blocking: bool,
+    drops: Arc<AtomicU64>,
+    thread: Option<JoinHandle<Result<LogSummary, LogError>>>,
+}
+
+/// Topic names of the service channels.
+#[derive(Debug, Clone)]
+struct Topics {
+    state: String,
+    command: String,
+    elevation: String,
+    operator: String,
+    status: String,
+}
+
+impl Logger {
+    /// Creates the log file and starts the writer thread. `metadata` (for example the resolved
+    /// config and the policy contract) is stored in the `tgmp.run` metadata record.
+    ///
+    /// # Errors
+    /// [`LogError::Create`] when the file cannot be created, [`LogError::Mcap`] when the header
+    /// cannot be written, [`LogError::Thread`] when the thread cannot start.
+    pub fn create(
+        path: &Path,
+        config: &LogConfig,
+        services: &ServicesConfig,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self, LogError> {
+        Self::create_with(path, config, services, metadata, false)
+    }
+
+    /// As [`Logger::create`], but a full queue makes the caller wait instead of dropping the
+    /// record: for offline tools (replay) that must log everything, never for the control loop.
+    ///
+    /// # Errors
+    /// As [`Logger::create`].
+    pub fn create_blocking(
+        path: &Path,
+        config: &LogConfig,
+        services: &ServicesConfig,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self, LogError> {
+        Self::create_with(path, config, services, metadata, true)
+    }
+
+    fn create_with(
+        path: &Path,
+        config: &LogConfig,
+        services: &ServicesConfig,
+        metadata: BTreeMap<String, String>,
+        blocking: bool,
+    ) -> Result<Self, LogError> {
+        let file = File::create(path).map_err(|source| LogError::Create {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mcap_err = |source| LogError::Mcap {
+            path: path.to_owned(),
+            source,
+        };
+        let mut writer = mcap::WriteOptions::new()
+            .compression(None)
+            .chunk_size(Some(config.chunk_bytes))
+            .profile("")
+            .library(concat!("tgmp-runtime ", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(mcap_err)?;
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: RUN_METADATA.into(),
+                metadata,
+            })
+            .map_err(mcap_err)?;
+        let topics = Topics {
+            state: services.robot_state.clone(),
+            command: services.robot_command.clone(),
+            elevation: services.elevation.clone(),
+            operator: services.operator.clone(),
+            status: services.status.clone(),
+        };
+        let channels = Channels::add(&mut writer, &topics).map_err(mcap_err)?;
+        let (records, records_rx) = sync_channel(config.queue_capacity);
+        let (maps, maps_rx) = sync_channel(MAP_QUEUE);
+        let drops = Arc::new(AtomicU64::new(0));
+        let thread_drops = Arc::clone(&drops);
+        let max_age = Duration::from_secs_f64(config.max_chunk_age_s);
+        let out_path = path.to_owned();
+        let thread = std::thread::Builder::new()
+            .name("tgmp-log".into())
+            .spawn(move || {
+                let mut w = WriterThread {
+                    writer,
+                    channels,
+                    path: out_path,
+                    sequence: 0,
+                    messages: 0,
+                };
+                w.run(&records_rx, &maps_rx, max_age)?;
+                Ok(LogSummary {
+                    messages: w.messages,
+                    drops: thread_drops.load(Ordering::Relaxed),
+                })
+            })
+            .map_err(LogError::Thread)?;
+        Ok(Self {
+            records: Some(records),
+            maps: Some(maps),
+            next_map: 0,
+            blocking,
+            drops,
+            thread: Some(thread),
+        })
+    }
+
+    /// Records dropped so far because a queue was full.
+    pub fn drops(&self) -> u64 {
+        self.drops.load(Ordering::Relaxed)
+    }
+
+    fn push(&self, record: Record) {
+        let Some(tx) = &self.records else { return };
+        if self.blocking {
+            if tx.send(record).is_err() {
+                self.drops.fetch_add(1, Ordering::Relaxed);
+            }
+            return;
+        }
+        match tx.try_send(record) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+                self.drops.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Logs a received robot state.
+    pub fn state(&self, recv_ns: u64, msg: &RobotState) {
+        self.push(Record::State { recv_ns, msg: *msg });
+    }
+
+    /// Logs a received operator command.
+    pub fn operator(&self, recv_ns: u64, msg: &OperatorCommand) {
+        self.push(Record::Operator { recv_ns, msg: *msg });
+    }
+
+    /// Logs a sent command.
+    pub fn command(&self, msg: &RobotCommand) {
+        self.push(Record::Command { msg: *msg });
+    }
+
+    /// Logs a status.
+    pub fn status(&self, msg: &RuntimeStatus) {
+        self.push(Record::Status { msg: *msg });
+    }
+
+    /// Logs one tick with the policy's inputs and output when it ran.
+    pub fn tick(&self, time_ns: u64, dt_s: f64, tick: u64, mode: u32, io: Option<&PolicyIo>) {
+        self.push(Record::Tick {
+            time_ns,
+            dt_s,
+            tick,
+            mode,
+            io: io.copied(),
+        });
+    }
+
+    /// Logs a transition.
+    pub fn transition(&self, time_ns: u64, t: &Transition) {
+        self.push(Record::Transition { time_ns, t: *t });
+    }
+
+    /// Logs a received elevation map.
+    pub fn map(&mut self, recv_ns: u64, map: &ElevationMap) {
+        let Some(tx) = &self.maps else { return };
+        let id = self.next_map;
+        let sent = if self.blocking {
+            tx.send((id, *map)).is_ok()
+        } else {
+            tx.try_send((id, *map)).is_ok()
+        };
+        if !sent {
+            self.drops.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        self.next_map += 1;
+        self.push(Record::Map { recv_ns, id });
+    }
+
+    /// Closes the queues, waits for the writer to drain them and finish the file.
+    ///
+    /// # Errors
+    /// The writer's [`LogError`], or [`LogError::Panicked`].
+    pub fn finish(mut self) -> Result<LogSummary, LogError> {
+        self.close()
+    }
+
+    fn close(&mut self) -> Result<LogSummary, LogError> {
+        self.records = None;
+        self.maps = None;
+        match self.thread.take() {
+            Some(handle) => handle.join().map_err(|_| LogError::Panicked)?,
+            None => Ok(LogSummary::default()),
+        }
+    }
+}
+
+impl Drop for Logger {
+    fn drop(&mut self) {
+        // A failure here has nowhere to go; `finish` reports it to callers that care.
+        let _ = self.close();
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Channels {
+    state: u16,
+    command: u16,
+    elevation: u16,
+    operator: u16,
+    status: u16,
+    tick: u16,
+    events: u16,
+}
+
+impl Channels {
+    fn add<W: std::io::Write + std::io::Seek>(
+        w: &mut mcap::Writer<W>,
+        topics: &Topics,
+    ) -> Result<Self, mcap::McapError> {
+        let mut add = |topic: &str, spec: ChannelSpec| -> Result<u16, mcap::McapError> {
+            let schema = w.add_schema(spec.schema_name, "jsonschema", spec.schema.as_bytes())?;
+            w.add_channel(schema, topic, "json", &BTreeMap::new())
+        };
+        Ok(Self {
+            state: add(&topics.state, channels::STATE)?,
+            command: add(&topics.command, channels::COMMAND)?,
+            elevation: add(&topics.elevation, channels::GRID)?,
+            operator: add(&topics.operator, channels::OPERATOR)?,
+            status: add(&topics.status, channels::STATUS)?,
+            tick: add(TICK_TOPIC, channels::TICK)?,
+            events: add(EVENTS_TOPIC, channels::EVENT)?,
+        })
+    }
+}
+
+struct WriterThread {
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: Channels,
+    path: PathBuf,
+    sequence: u32,
+    messages: u64,
+}
+
+impl WriterThread {
+    fn run(
+        &mut self,
+        records: &Receiver<Record>,
+        maps: &Receiver<(u64, ElevationMap)>,
+        max_age: Duration,
+    ) -> Result<(), LogError> {
+        let mut chunk_opened: Option<Instant> = None;
+        loop {
+            let wait = chunk_opened.map_or(max_age, |t| max_age.saturating_sub(t.elapsed()));
+            match records.recv_timeout(wait) {
+                Ok(record) => {
+                    self.write(record, maps)?;
+                    chunk_opened.get_or_insert_with(Instant::now);
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+            if chunk_opened.is_some_and(|t| t.elapsed() >= max_age) {
+                self.writer.flush().map_err(|e| self.err(e))?;
+                chunk_opened = None;
+            }
+        }
+        self.writer.finish().map_err(|e| self.err(e))?;
+        Ok(())
+    }
+
+    fn err(&self, source: mcap::McapError) -> LogError {
+        LogError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn write(
+        &mut self,
+        record: Record,
+        maps: &Receiver<(u64, ElevationMap)>,
+    ) -> Result<(), LogError> {
+        let ch = self.channels;
+        let (channel, log_time, publish_time, data) = match record {
+            Record::State { recv_ns, msg } => {
+                (ch.state, recv_ns, msg.time_ns, json::encode_state(&msg))
+            }
+            Record::Operator { recv_ns, msg } => (
+                ch.operator,
+                recv_ns,
+                msg.time_ns,
+                json::encode_operator(&msg),
+            ),
+            Record::Command { msg } => (
+                ch.command,
+                msg.time_ns,
+                msg.time_ns,
+                json::encode_command(&msg),
+            ),
+            Record::Status { msg } => (
+                ch.status,
+                msg.time_ns,
+                msg.time_ns,
+                json::encode_status(&msg),
+            ),
+            Record::Tick {
+                time_ns,
+                dt_s,
+                tick,
+                mode,
+                io,
+            } => (
+                ch.tick,
+                time_ns,
+                time_ns,
+                json::encode_tick(time_ns, dt_s, tick, mode, io.as_ref()),
+            ),
+            Record::Transition { time_ns, t } => (
+                ch.events,
+                time_ns,
+                time_ns,
+                json::encode_transition(time_ns, &t),
+            ),
+            Record::Map { recv_ns, id } => {
+                // Maps are queued before their marker, so the one with this id is waiting
+                // (older ones belong to markers that were dropped on a full queue).
+                let map = loop {
+                    match maps.recv() {
+                        Ok((got, map)) if got == id => break Some(map),
+                        Ok((got, _)) if got < id => {}
+                        Ok(_) | Err(_) => break None,
+                    }
+                };
+                let Some(map) = map else { return Ok(()) };
+                (
+                    ch.elevation,
+                    recv_ns,
+                    map.time_ns,
+                    json::encode_elevation(&map),
+                )
+            }
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: self.sequence,
+            log_time,
+            publish_time,
+        };
+        self.writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|e| self.err(e))?;
+        self.messages += 1;
+        Ok(())
+    }
+}

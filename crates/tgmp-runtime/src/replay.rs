@@ -1,0 +1,239 @@
+//! Replay of a runtime log through the same pipeline.
+//!
+//! The log's `tgmp.run` metadata holds the resolved config and the contract; its messages, read
+//! in file order (the order the loop handled them), are fed to a fresh [`Controller`]: each
+//! received state, map and operator command with its receive time, and a tick at every
+//! `tgmp/runtime/tick` record's time. With the logged policy the actions come out bit for bit
+//! as logged; with another policy the new actions are written to a new log for comparison.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::config::{ConfigError, RuntimeConfig};
+use crate::contract::ContractError;
+use crate::controller::Controller;
+use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
+use crate::log::json::{self, DecodeError};
+use crate::log::{LogError, Logger};
+use crate::policy::{Policy, PolicyLoadError};
+use crate::robot::{RobotError, RobotLimits};
+
+/// Metadata key of the resolved config (TOML).
+pub const META_CONFIG: &str = "config";
+/// Metadata key of the policy contract (JSON).
+pub const META_CONTRACT: &str = "contract";
+/// Metadata key of the policy file.
+pub const META_POLICY: &str = "policy";
+
+/// Errors of a replay.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The log could not be read.
+    #[error("cannot read log {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The log is not a readable MCAP file.
+    #[error("log {path} is not a valid MCAP file: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The mcap error.
+        source: mcap::McapError,
+    },
+    /// The log has no `tgmp.run` metadata (or it lacks a key).
+    #[error("log {path} has no `{RUN_METADATA}` metadata entry `{key}`")]
+    Metadata {
+        /// The file.
+        path: PathBuf,
+        /// The missing key.
+        key: &'static str,
+    },
+    /// The logged config does not parse.
+    #[error("the logged config is invalid: {0}")]
+    Config(#[from] ConfigError),
+    /// The robot description could not be loaded.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    /// The policy could not be loaded.
+    #[error(transparent)]
+    Policy(#[from] PolicyLoadError),
+    /// The policy's contract does not fit the logged robot and config.
+    #[error("policy contract does not fit the logged run: {0}")]
+    Contract(#[from] ContractError),
+    /// A logged message does not decode.
+    #[error("message {index} on `{topic}` does not decode: {source}")]
+    Decode {
+        /// Index of the message in the file.
+        index: u64,
+        /// Its topic.
+        topic: String,
+        /// The problem.
+        source: DecodeError,
+    },
+    /// The output log failed.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The controller could not be built from the contract.
+    #[error(transparent)]
+    Controller(#[from] crate::controller::ControllerError),
+}
+
+/// How the replayed actions compare with the logged ones.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReplaySummary {
+    /// Ticks replayed.
+    pub ticks: u64,
+    /// Ticks where both the log and the replay ran the policy.
+    pub policy_ticks: u64,
+    /// Of those, ticks whose 26 actions are bit-identical.
+    pub identical: u64,
+    /// Ticks whose mode differs between log and replay.
+    pub mode_mismatches: u64,
+    /// Ticks where only one of log and replay ran the policy.
+    pub policy_mismatches: u64,
+    /// Largest absolute action difference, over the ticks both ran the policy.
+    pub max_abs_diff: f32,
+    /// First tick whose action differs.
+    pub first_difference: Option<u64>,
+}
+
+impl ReplaySummary {
+    /// True when every tick matched: same modes, and bit-identical actions.
+    pub fn bit_identical(&self) -> bool {
+        self.mode_mismatches == 0
+            && self.policy_mismatches == 0
+            && self.identical == self.policy_ticks
+    }
+}
+
+/// Replays `log` (with `policy` instead of the logged one when given) and writes the replay's
+/// log to `out`.
+///
+/// # Errors
+/// [`ReplayError`] naming the file, metadata key or message that failed.
+pub fn replay(log: &Path, policy: Option<&Path>, out: &Path) -> Result<ReplaySummary, ReplayError> {
+    let bytes = std::fs::read(log).map_err(|source| ReplayError::Read {
+        path: log.to_owned(),
+        source,
+    })?;
+    let mcap_err = |source| ReplayError::Mcap {
+        path: log.to_owned(),
+        source,
+    };
+    let mut meta = None;
+    for record in mcap::read::LinearReader::new(&bytes).map_err(mcap_err)? {
+        if let mcap::records::Record::Metadata(m) = record.map_err(mcap_err)?
+            && m.name == RUN_METADATA
+        {
+            meta = Some(m.metadata);
+        }
+    }
+    let meta = meta.ok_or_else(|| ReplayError::Metadata {
+        path: log.to_owned(),
+        key: META_CONFIG,
+    })?;
+    let get = |key: &'static str| {
+        meta.get(key).ok_or_else(|| ReplayError::Metadata {
+            path: log.to_owned(),
+            key,
+        })
+    };
+    let mut config = RuntimeConfig::from_toml_str(get(META_CONFIG)?)?;
+    let policy_path = match policy {
+        Some(p) => p.to_owned(),
+        None => PathBuf::from(get(META_POLICY)?),
+    };
+    let limits = RobotLimits::from_urdf_file(&config.robot_urdf)?;
+    let policy = Policy::load(&policy_path)?;
+    let contract = policy.contract().clone();
+    contract.check(&limits, &config)?;
+    config.policy = policy_path.clone();
+    config.log.path = out.to_owned();
+
+    let mut new_meta = BTreeMap::new();
+    new_meta.insert(
+        META_CONFIG.to_owned(),
+        toml::to_string(&config).unwrap_or_default(),
+    );
+    new_meta.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
+    new_meta.insert(META_POLICY.to_owned(), policy_path.display().to_string());
+    new_meta.insert("replay_of".to_owned(), log.display().to_string());
+    let mut logger = Logger::create_blocking(out, &config.log, &config.services, new_meta)?;
+    let mut controller = Controller::new(&config, &contract, limits, policy)?;
+
+    let services = &config.services;
+    let mut summary = ReplaySummary::default();
+    let mut diff_tick = None;
+    for (index, message) in mcap::MessageStream::new(&bytes)
+        .map_err(mcap_err)?
+        .enumerate()
+    {
+        let message = message.map_err(mcap_err)?;
+        let topic = message.channel.topic.as_str();
+        let t = message.log_time;
+        let decode_err = |source| ReplayError::Decode {
+            index: index as u64,
+            topic: topic.to_owned(),
+            source,
+        };
+        if topic == services.robot_state {
+            let state = json::decode_state(&message.data).map_err(decode_err)?;
+            controller.on_state(&state, t);
+            logger.state(t, &state);
+        } else if topic == services.elevation {
+            let map = json::decode_elevation(&message.data).map_err(decode_err)?;
+            controller.on_map(&map, t);
+            logger.map(t, &map);
+        } else if topic == services.operator {
+            let cmd = json::decode_operator(&message.data).map_err(decode_err)?;
+            controller.on_operator(&cmd, t);
+            logger.operator(t, &cmd);
+        } else if topic == TICK_TOPIC {
+            let logged = json::decode_tick(&message.data).map_err(decode_err)?;
+            let out = controller.tick(logged.time_ns, logged.dt_s);
+            summary.ticks += 1;
+            if out.status.mode != logged.mode {
+                summary.mode_mismatches += 1;
+            }
+            match (out.policy_io, logged.io.as_ref()) {
+                (Some(now), Some(then)) => {
+                    summary.policy_ticks += 1;
+                    let same = now
+                        .action
+                        .iter()
+                        .zip(&then.action)
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    if same {
+                        summary.identical += 1;
+                    } else {
+                        diff_tick.get_or_insert(logged.tick);
+                    }
+                    for (a, b) in now.action.iter().zip(&then.action) {
+                        summary.max_abs_diff = summary.max_abs_diff.max((a - b).abs());
+                    }
+                }
+                (None, None) => {}
+                _ => summary.policy_mismatches += 1,
+            }
+            logger.tick(
+                logged.time_ns,
+                logged.dt_s,
+                out.status.tick,
+                out.status.mode,
+                out.policy_io,
+            );
+            logger.command(out.command);
+            for tr in out.transitions.iter().flatten() {
+                logger.transition(logged.time_ns, tr);
+            }
+        }
+    }
+    summary.first_difference = diff_tick;
+    logger.status(controller.status());
+    logger.finish()?;
+    Ok(summary)
+}

@@ -1,0 +1,219 @@
+//! Safety checks of the control path: finiteness of inputs and outputs, base attitude, and the
+//! clamping of joint targets to position and effort limits. Pure functions, no allocation.
+
+use crate::msg::{NUM_MOTORS, OperatorCommand, RobotState};
+use crate::robot::MotorLimit;
+
+/// True when every number of the robot state the runtime reads is finite (the base estimate only
+/// when it is flagged present) and the quaternion has a usable norm.
+pub fn state_is_finite(s: &RobotState) -> bool {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let q_norm2: f64 = s.base_quat.iter().map(|x| x * x).sum();
+    finite(&s.q)
+        && finite(&s.qdot)
+        && finite(&s.tau)
+        && finite(&s.base_quat)
+        && finite(&s.gyro)
+        && finite(&s.accel)
+        && (s.has_base_estimate == 0 || (finite(&s.base_pos) && finite(&s.base_lin_vel)))
+        && q_norm2 > 0.25
+        && q_norm2 < 4.0
+}
+
+/// True when the operator's velocity command is finite.
+pub fn operator_is_finite(c: &OperatorCommand) -> bool {
+    c.velocity.iter().all(|x| x.is_finite())
+}
+
+/// Gravity's direction `(0, 0, -1)` expressed in the base frame, for a base orientation
+/// quaternion `(w, x, y, z)` (normalised here).
+pub fn projected_gravity(quat: &[f64; 4]) -> [f64; 3] {
+    let n = quat.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let [w, x, y, z] = quat.map(|v| v / n);
+    // Third row of R (world <- base), negated: R^T * (0, 0, -1).
+    [
+        -2.0 * (x * z - w * y),
+        -2.0 * (y * z + w * x),
+        -(1.0 - 2.0 * (x * x + y * y)),
+    ]
+}
+
+/// Angle between the base's z axis and the world's z axis, rad.
+pub fn tilt(quat: &[f64; 4]) -> f64 {
+    let g = projected_gravity(quat);
+    (-g[2]).clamp(-1.0, 1.0).acos()
+}
+
+/// How many targets a clamp changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ClampCount {
+    /// Targets moved inside the position limits.
+    pub position: u32,
+    /// Targets moved so that the PD torque stays within the effort limit.
+    pub torque: u32,
+}
+
+/// Limits applied to joint targets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClampOptions {
+    /// Margin kept inside the position limits, rad.
+    pub margin: f64,
+    /// Fraction of the effort limit the PD torque may reach.
+    pub effort_fraction: f64,
+}
+
+/// Clamps PD targets in place so that the torque `kp (q* - q) - kd qdot` (the robot side's PD
+/// law with zero velocity target) stays within the effort limits, then so that every target
+/// lies within the position limits (which win where the two disagree).
+pub fn clamp_targets(
+    q_target: &mut [f64; NUM_MOTORS],
+    state: &RobotState,
+    kp: &[f64; NUM_MOTORS],
+    kd: &[f64; NUM_MOTORS],
+    limits: &[MotorLimit],
+    options: ClampOptions,
+) -> ClampCount {
+    debug_assert_eq!(limits.len(), NUM_MOTORS);
+    let mut count = ClampCount::default();
+    for i in 0..NUM_MOTORS {
+        let limit = &limits[i];
+        let mut t = q_target[i];
+        if kp[i] > 0.0 {
+            let effort = limit.effort * options.effort_fraction;
+            let bias = kd[i] * state.qdot[i];
+            let lo = state.q[i] + (-effort + bias) / kp[i];
+            let hi = state.q[i] + (effort + bias) / kp[i];
+            if t < lo || t > hi {
+                t = t.clamp(lo, hi);
+                count.torque += 1;
+            }
+        }
+        let lo = limit.lower + options.margin;
+        let hi = limit.upper - options.margin;
+        if lo <= hi && (t < lo || t > hi) {
+            t = t.clamp(lo, hi);
+            count.position += 1;
+        }
+        q_target[i] = t;
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn limits() -> Vec<MotorLimit> {
+        (0..NUM_MOTORS)
+            .map(|i| MotorLimit {
+                name: format!("j{i}"),
+                lower: -1.0,
+                upper: 1.0,
+                effort: 10.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn projected_gravity_matches_rotation_matrices() {
+        assert_eq!(projected_gravity(&[1.0, 0.0, 0.0, 0.0]), [0.0, 0.0, -1.0]);
+        // Pitched forward by +a about y: gravity in the base frame is (sin a, 0, -cos a).
+        let a: f64 = 0.3;
+        let q = [(a / 2.0).cos(), 0.0, (a / 2.0).sin(), 0.0];
+        let g = projected_gravity(&q);
+        assert!(
+            (g[0] - a.sin()).abs() < 1e-12 && g[1].abs() < 1e-12 && (g[2] + a.cos()).abs() < 1e-12
+        );
+        assert!((tilt(&q) - a).abs() < 1e-12);
+        // Yaw does not tilt; an unnormalised quaternion is normalised.
+        assert!(tilt(&[2.0, 0.0, 0.0, 2.0]).abs() < 1e-7);
+        // Rolled by b about x: gravity (0, -sin b, -cos b).
+        let b: f64 = -0.5;
+        let g = projected_gravity(&[(b / 2.0).cos(), (b / 2.0).sin(), 0.0, 0.0]);
+        assert!((g[1] + b.sin()).abs() < 1e-12 && (g[2] + b.cos()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn nonfinite_states_are_detected() {
+        let ok = RobotState::default();
+        assert!(state_is_finite(&ok));
+        let mut s = ok;
+        s.qdot[13] = f64::NAN;
+        assert!(!state_is_finite(&s));
+        let mut s = ok;
+        s.gyro[2] = f64::INFINITY;
+        assert!(!state_is_finite(&s));
+        let mut s = ok;
+        s.base_quat = [0.0; 4];
+        assert!(!state_is_finite(&s));
+        let mut s = ok;
+        s.base_pos[0] = f64::NAN;
+        assert!(state_is_finite(&s), "an absent estimate is not read");
+        s.has_base_estimate = 1;
+        assert!(!state_is_finite(&s));
+        let mut c = OperatorCommand::default();
+        assert!(operator_is_finite(&c));
+        c.velocity[1] = f64::NEG_INFINITY;
+        assert!(!operator_is_finite(&c));
+    }
+
+    #[test]
+    fn targets_are_clamped_to_position_then_effort() {
+        let limits = limits();
+        let state = RobotState::default();
+        let kp = [100.0; NUM_MOTORS];
+        let kd = [0.0; NUM_MOTORS];
+        let opts = ClampOptions {
+            margin: 0.0,
+            effort_fraction: 1.0,
+        };
+        let mut t = [0.0; NUM_MOTORS];
+        t[0] = 0.05; // torque 5: fine
+        t[1] = 0.5; // torque 50 > 10: clamped to 0.1
+        t[2] = -3.0; // torque and position
+        let c = clamp_targets(&mut t, &state, &kp, &kd, &limits, opts);
+        assert_eq!(
+            c,
+            ClampCount {
+                position: 0,
+                torque: 2
+            }
+        );
+        assert_eq!(t[0], 0.05);
+        assert!((t[1] - 0.1).abs() < 1e-15);
+        assert!((t[2] + 0.1).abs() < 1e-15);
+
+        // At q = 0.95 the torque window [0.85, 1.05] crosses the upper limit: position wins.
+        let state = RobotState {
+            q: [0.95; NUM_MOTORS],
+            ..RobotState::default()
+        };
+        let mut t = [2.0; NUM_MOTORS];
+        let c = clamp_targets(&mut t, &state, &kp, &kd, &limits, opts);
+        assert_eq!(c.position as usize, NUM_MOTORS);
+        assert_eq!(c.torque as usize, NUM_MOTORS);
+        assert!(t.iter().all(|&v| v == 1.0));
+    }
+
+    #[test]
+    fn velocity_damping_shifts_the_torque_window() {
+        let limits = limits();
+        let state = RobotState {
+            qdot: [1.0; NUM_MOTORS],
+            ..RobotState::default()
+        };
+        let kp = [100.0; NUM_MOTORS];
+        let kd = [5.0; NUM_MOTORS];
+        let opts = ClampOptions {
+            margin: 0.0,
+            effort_fraction: 0.5,
+        };
+        // tau = 100 t - 5 must stay within +-5: t in [0, 0.1].
+        let mut t = [0.2; NUM_MOTORS];
+        clamp_targets(&mut t, &state, &kp, &kd, &limits, opts);
+        for &v in &t {
+            let tau = kp[0] * v - kd[0] * state.qdot[0];
+            assert!(tau.abs() <= 5.0 + 1e-12, "{tau}");
+        }
+    }
+}

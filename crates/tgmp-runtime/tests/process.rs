@@ -1,0 +1,564 @@
+//! Process tests: the runtime and a state publisher as separate processes over real iceoryx2
+//! shared memory; logs read back with the mcap crate.
+
+mod common;
+
+use std::process::Stdio;
+use std::time::Duration;
+
+use common::*;
+use serde_json::Value;
+
+/// The runtime's period in these tests (the contract's default 50 Hz), ns.
+const PERIOD_NS: u64 = 20_000_000;
+
+fn transitions(log: &[(String, u64, Value)]) -> Vec<&Value> {
+    log.iter()
+        .filter(|(t, _, _)| t == "tgmp/runtime/events")
+        .map(|(_, _, v)| v)
+        .collect()
+}
+
+fn walking_config() -> &'static str {
+    "[gains]\nauto-walk = true\nstand-duration-s = 0.3\n"
+}
+
+#[test]
+fn commands_arrive_at_the_policy_rate_and_the_log_decodes() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("rate");
+    let policy = dir.path("policy.onnx");
+    make_policy(&py, &dir, &contract(), &policy, &[]);
+    let config = write_config(&dir, "rate", &policy, walking_config());
+    let report = dir.path("report.json");
+    let log = dir.path("run.mcap");
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "4", "--report"])
+        .arg(&report)
+        .spawn()
+        .unwrap();
+    let rt = runtime()
+        .args(["run", "--ticks", "120", "--config"])
+        .arg(&config)
+        .arg("--log")
+        .arg(&log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = wait_for(rt, Duration::from_secs(30));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let _ = wait_for(publisher, Duration::from_secs(30));
+
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let times: Vec<u64> = r["receive_ns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert!(r["all_finite"].as_bool().unwrap());
+    // 120 ticks plus the damping command sent on exit.
+    assert_eq!(times.len(), 121, "commands received");
+    let mut gaps: Vec<u64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort_unstable();
+    let median = gaps[gaps.len() / 2];
+    assert!(
+        median.abs_diff(PERIOD_NS) < PERIOD_NS / 4,
+        "median command interval {median} ns, policy period {PERIOD_NS} ns"
+    );
+    let modes: Vec<u64> = r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(modes.last(), Some(&2), "the last command damps");
+    assert!(modes.contains(&1), "position commands were sent");
+
+    let log = read_log(&log);
+    let ticks: Vec<&Value> = log
+        .iter()
+        .filter(|(t, _, _)| t == "tgmp/runtime/tick")
+        .map(|(_, _, v)| v)
+        .collect();
+    assert_eq!(ticks.len(), 120);
+    let walking = ticks
+        .iter()
+        .filter(|v| v["policy_ran"].as_bool().unwrap())
+        .count();
+    assert!(walking > 50, "policy ran on {walking} ticks");
+    let commands = log
+        .iter()
+        .filter(|(t, _, _)| t.ends_with("robot/command"))
+        .count();
+    assert_eq!(commands, 121);
+    assert!(log.iter().any(|(t, _, _)| t.ends_with("robot/state")));
+    assert!(
+        log.iter()
+            .any(|(t, _, v)| t.ends_with("perception/elevation") && v["column_count"] == 80)
+    );
+    let reasons: Vec<&str> = transitions(&log)
+        .iter()
+        .map(|v| v["reason"].as_str().unwrap())
+        .collect();
+    assert_eq!(reasons, ["robot_ready", "stand_complete"]);
+}
+
+#[test]
+fn a_killed_publisher_damps_within_the_deadline_and_sigint_finishes_the_log() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("watchdog");
+    let policy = dir.path("policy.onnx");
+    make_policy(&py, &dir, &contract(), &policy, &[]);
+    let config = write_config(&dir, "watchdog", &policy, walking_config());
+    let log = dir.path("run.mcap");
+    let rt = runtime()
+        .args(["run", "--config"])
+        .arg(&config)
+        .arg("--log")
+        .arg(&log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "60"])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    publisher.kill().unwrap();
+    publisher.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    interrupt(&rt);
+    let out = wait_for(rt, Duration::from_secs(20));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let log = read_log(&log);
+    let last_state = log
+        .iter()
+        .filter(|(t, _, _)| t.ends_with("robot/state"))
+        .map(|(_, time, _)| *time)
+        .max()
+        .expect("states were logged");
+    // The watchdog: every tick later than the timeout after the last state damps. (On a loaded
+    // machine a starved publisher may trip the watchdog earlier; damping is latched, so the
+    // check holds either way.)
+    let timeout_ns = 50_000_000;
+    let late: Vec<&Value> = log
+        .iter()
+        .filter(|(t, time, _)| {
+            t.ends_with("robot/command") && time.saturating_sub(last_state) > timeout_ns
+        })
+        .map(|(_, _, v)| v)
+        .collect();
+    assert!(
+        !late.is_empty(),
+        "the runtime stopped before the watchdog deadline"
+    );
+    assert!(
+        late.iter().all(|v| v["mode"] == 2),
+        "a command after the deadline does not damp"
+    );
+    let events = transitions(&log);
+    let damp = events
+        .iter()
+        .find(|v| v["to"] == "damping")
+        .expect("a transition to damping was logged");
+    assert_eq!(damp["reason"], "fault");
+    assert!(
+        damp["fault_names"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f == "state_timeout")
+    );
+    assert!(log.iter().any(|(t, _, v)| {
+        t.ends_with("runtime/status")
+            && v["seen_fault_names"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|f| f == "state_timeout")
+    }));
+}
+
+#[test]
+fn a_nan_state_damps() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("nanstate");
+    let policy = dir.path("policy.onnx");
+    make_policy(&py, &dir, &contract(), &policy, &[]);
+    let config = write_config(&dir, "nanstate", &policy, walking_config());
+    let log = dir.path("run.mcap");
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "3", "--nan-after", "1.2"])
+        .spawn()
+        .unwrap();
+    let rt = runtime()
+        .args(["run", "--ticks", "100", "--config"])
+        .arg(&config)
+        .arg("--log")
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        rt.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rt.stderr)
+    );
+    let _ = wait_for(publisher, Duration::from_secs(30));
+    let log = read_log(&log);
+    let last = *transitions(&log).last().unwrap();
+    assert_eq!(last["to"], "damping");
+    assert!(
+        last["fault_names"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f == "nonfinite_state")
+    );
+    // The NaN state is logged as it arrived (as the string "NaN").
+    assert!(
+        log.iter()
+            .any(|(t, _, v)| t.ends_with("robot/state") && v["qdot"][0] == "NaN")
+    );
+}
+
+#[test]
+fn a_nan_policy_output_damps_and_never_reaches_the_motors() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("nanpolicy");
+    let policy = dir.path("policy.onnx");
+    make_policy(&py, &dir, &contract(), &policy, &["--nan"]);
+    let config = write_config(&dir, "nanpolicy", &policy, walking_config());
+    let log = dir.path("run.mcap");
+    let report = dir.path("report.json");
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "3", "--report"])
+        .arg(&report)
+        .spawn()
+        .unwrap();
+    let rt = runtime()
+        .args(["run", "--ticks", "60", "--config"])
+        .arg(&config)
+        .arg("--log")
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        rt.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rt.stderr)
+    );
+    let _ = wait_for(publisher, Duration::from_secs(30));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert!(
+        r["all_finite"].as_bool().unwrap(),
+        "a NaN reached the command"
+    );
+    let log = read_log(&log);
+    let reasons: Vec<(&str, &str)> = transitions(&log)
+        .iter()
+        .map(|v| (v["to"].as_str().unwrap(), v["reason"].as_str().unwrap()))
+        .collect();
+    assert_eq!(
+        reasons,
+        [
+            ("standing", "robot_ready"),
+            ("walking", "stand_complete"),
+            ("damping", "fault")
+        ]
+    );
+    let last = *transitions(&log).last().unwrap();
+    assert!(
+        last["fault_names"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f == "nonfinite_action")
+    );
+}
+
+#[test]
+fn a_stale_map_stands_or_damps_as_configured() {
+    let Some(py) = python() else { return };
+    for (action, mode) in [("stand", "standing"), ("damp", "damping")] {
+        let dir = TempDir::new(&format!("stale-{action}"));
+        let policy = dir.path("policy.onnx");
+        make_policy(&py, &dir, &contract(), &policy, &[]);
+        let extra = format!(
+            "{}[safety]\nstale-map-action = \"{action}\"\nmap-timeout-s = 0.3\n",
+            walking_config()
+        );
+        let config = write_config(&dir, &format!("stale-{action}"), &policy, &extra);
+        let log = dir.path("run.mcap");
+        let publisher = publisher()
+            .arg("--config")
+            .arg(&config)
+            .args(["--duration", "3", "--map-until", "1.2"])
+            .spawn()
+            .unwrap();
+        let rt = runtime()
+            .args(["run", "--ticks", "100", "--config"])
+            .arg(&config)
+            .arg("--log")
+            .arg(&log)
+            .output()
+            .unwrap();
+        assert!(
+            rt.status.success(),
+            "{}",
+            String::from_utf8_lossy(&rt.stderr)
+        );
+        let _ = wait_for(publisher, Duration::from_secs(30));
+        let log = read_log(&log);
+        let last = *transitions(&log).last().unwrap();
+        assert_eq!(
+            (
+                last["to"].as_str().unwrap(),
+                last["reason"].as_str().unwrap()
+            ),
+            (mode, "map_fault")
+        );
+        assert!(
+            last["fault_names"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|f| f == "map_stale")
+        );
+    }
+}
+
+#[test]
+fn bad_setups_exit_nonzero_before_anything_is_sent() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("setup");
+    let good = dir.path("good.onnx");
+    make_policy(&py, &dir, &contract(), &good, &[]);
+    let mut swapped = contract();
+    swapped.joint_names.swap(0, 6);
+    let swapped_path = dir.path("swapped.onnx");
+    make_policy(&py, &dir, &swapped, &swapped_path, &[]);
+    let mut fast = contract();
+    fast.policy_dt = 0.01;
+    let fast_path = dir.path("fast.onnx");
+    make_policy(&py, &dir, &fast, &fast_path, &[]);
+    let wide_path = dir.path("wide.onnx");
+    make_policy(
+        &py,
+        &dir,
+        &contract(),
+        &wide_path,
+        &["--proprio-dim", "400"],
+    );
+    let bare_path = dir.path("bare.onnx");
+    make_policy(&py, &dir, &contract(), &bare_path, &["--no-contract"]);
+    let corrupt = dir.path("corrupt.onnx");
+    std::fs::write(&corrupt, b"\x08\x07garbage that is not protobuf").unwrap();
+
+    let cases: Vec<(&str, std::path::PathBuf, &str, &str)> = vec![
+        (
+            "unknown key",
+            good.clone(),
+            "polcy-hz = 3\n",
+            "unknown field",
+        ),
+        (
+            "missing onnx",
+            dir.path("missing.onnx"),
+            "",
+            "cannot read policy",
+        ),
+        ("corrupt onnx", corrupt, "", "not a valid ONNX model"),
+        ("no contract", bare_path, "", "tgmp.contract"),
+        (
+            "joint order",
+            swapped_path,
+            "",
+            "contract joint 0 is `leg_r1_joint`",
+        ),
+        ("input size", wide_path, "", "proprio"),
+        ("policy dt", fast_path, "", "policy_dt = 0.01"),
+    ];
+    for (what, policy, extra, message) in cases {
+        let config = write_config(&dir, "setup", &policy, extra);
+        let log = dir.path("never.mcap");
+        let out = runtime()
+            .args(["run", "--ticks", "5", "--config"])
+            .arg(&config)
+            .arg("--log")
+            .arg(&log)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{what}: {stderr}");
+        assert!(
+            stderr.contains(message),
+            "{what}: stderr `{stderr}` lacks `{message}`"
+        );
+        assert!(!log.exists(), "{what}: the runtime started before refusing");
+    }
+}
+
+#[test]
+fn replay_reproduces_the_logged_actions_bit_for_bit() {
+    let Some(py) = python() else { return };
+    let dir = TempDir::new("replay");
+    let policy = dir.path("policy.onnx");
+    make_policy(&py, &dir, &contract(), &policy, &["--seed", "4"]);
+    let other = dir.path("other.onnx");
+    make_policy(&py, &dir, &contract(), &other, &["--seed", "5"]);
+    let config = write_config(&dir, "replay", &policy, walking_config());
+    let log = dir.path("run.mcap");
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "3"])
+        .spawn()
+        .unwrap();
+    let rt = runtime()
+        .args(["run", "--ticks", "100", "--config"])
+        .arg(&config)
+        .arg("--log")
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        rt.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rt.stderr)
+    );
+    let _ = wait_for(publisher, Duration::from_secs(30));
+
+    let same = dir.path("same.mcap");
+    let out = runtime()
+        .arg("replay")
+        .arg(&log)
+        .arg("--out")
+        .arg(&same)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let original = read_log(&log);
+    let replayed = read_log(&same);
+    let actions = |l: &[(String, u64, Value)]| -> Vec<Value> {
+        l.iter()
+            .filter(|(t, _, v)| t == "tgmp/runtime/tick" && v["policy_ran"] == true)
+            .map(|(_, _, v)| v["action"].clone())
+            .collect()
+    };
+    let (a, b) = (actions(&original), actions(&replayed));
+    assert!(a.len() > 40, "policy ran on {} ticks", a.len());
+    assert_eq!(a, b, "replayed actions differ");
+
+    let diff = dir.path("other.mcap");
+    let out = runtime()
+        .arg("replay")
+        .arg(&log)
+        .arg("--policy")
+        .arg(&other)
+        .arg("--out")
+        .arg(&diff)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(stdout.contains("first differing tick"), "{stdout}");
+    assert_ne!(actions(&read_log(&diff)), a);
+}
+
+#[test]
+fn the_perception_process_turns_points_into_elevation_maps() {
+    use tgmp_runtime::config::RuntimeConfig;
+    use tgmp_runtime::ipc::services;
+    use tgmp_runtime::msg::{ElevationMap, PointCloud};
+
+    let dir = TempDir::new("perception");
+    let config_path = write_config(
+        &dir,
+        "perception",
+        &dir.path("unused.onnx"),
+        "[perception]\npublish-hz = 10.0\n",
+    );
+    let config = RuntimeConfig::from_file(&config_path).unwrap();
+    let node = services::node("tgmp-perception-test").unwrap();
+    let points_pub = services::publisher::<PointCloud>(&node, &config.services.points).unwrap();
+    let map_sub = services::subscriber::<ElevationMap>(&node, &config.services.elevation).unwrap();
+    let child = runtime()
+        .args(["perception", "--count", "8", "--config"])
+        .arg(&config_path)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+
+    // A sensor 1.2 m above a step: ground at z = 0 for x < 1 m, z = 0.2 m beyond, on a grid of
+    // points 2 cm apart in [0.5, 2] x [-0.5, 0.5] m (sensor frame = world frame rotated by 0).
+    let mut cloud = PointCloud::zeroed_box();
+    cloud.sensor_pos = [0.0, 0.0, 1.2];
+    cloud.sensor_quat = [1.0, 0.0, 0.0, 0.0];
+    let mut n = 0;
+    for i in 0..75 {
+        for j in 0..50 {
+            let x = 0.5 + 0.02 * f64::from(i);
+            let y = -0.5 + 0.02 * f64::from(j);
+            let z = if x < 1.0 { 0.0 } else { 0.2 };
+            cloud.points[n] = [x as f32, y as f32, (z - 1.2) as f32];
+            n += 1;
+        }
+    }
+    cloud.count = n as u32;
+    let mut maps = Vec::new();
+    let start = std::time::Instant::now();
+    while maps.len() < 3 && start.elapsed() < Duration::from_secs(20) {
+        cloud.sequence += 1;
+        services::send(&points_pub, &config.services.points, &*cloud).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        while let Some(m) = map_sub.receive().unwrap() {
+            let mut copy = ElevationMap::zeroed_box();
+            *copy = *m;
+            maps.push(copy);
+        }
+    }
+    let out = wait_for(child, Duration::from_secs(20));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let map = maps.last().expect("no map arrived");
+    let heights = map.valid_heights().unwrap();
+    let at = |x: f64, y: f64| {
+        let i = ((x - map.origin[0]) / map.resolution).round() as usize;
+        let j = ((y - map.origin[1]) / map.resolution).round() as usize;
+        heights[i * map.cols as usize + j]
+    };
+    assert!(at(0.7, 0.0).abs() < 0.01, "ground {}", at(0.7, 0.0));
+    assert!((at(1.5, 0.2) - 0.2).abs() < 0.01, "step {}", at(1.5, 0.2));
+    assert!(at(-1.0, 0.0).is_nan(), "unseen cells are unknown");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("maps published"), "{stdout}");
+}
