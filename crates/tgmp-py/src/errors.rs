@@ -28,6 +28,12 @@ create_exception!(
     TgmpError,
     "A point cloud, sensor pose or elevation-map input is invalid."
 );
+create_exception!(
+    _tgmp,
+    PolicyError,
+    TgmpError,
+    "An ONNX policy is unreadable, lacks a valid contract, or failed to run."
+);
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -35,5 +41,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("UrdfError", py.get_type::<UrdfError>())?;
     m.add("TerrainError", py.get_type::<TerrainError>())?;
     m.add("PerceptionError", py.get_type::<PerceptionError>())?;
+    m.add("PolicyError", py.get_type::<PolicyError>())?;
     Ok(())
 }

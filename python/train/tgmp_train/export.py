@@ -61,7 +61,7 @@ class ContractError(ValueError):
 
 @dataclass
 class ObservationTerm:
-    """One actor-frame term: ``clip(raw * scale, -clip, clip)``."""
+    """One actor-frame term: ``raw * scale``, then clipped by the observation's ``clip``."""
 
     name: str
     """Term name (one of FRAME_TERMS, in order)."""
@@ -69,8 +69,6 @@ class ObservationTerm:
     """Number of values."""
     scale: float
     """Multiplier applied to the raw value."""
-    clip: float
-    """Symmetric clip applied after scaling."""
 
 
 @dataclass
@@ -83,8 +81,8 @@ class ObservationContract:
     """The terms of one actor frame, in order."""
     command_scale: list[float]
     """Per-component scale of the command [v_x, v_y, w_z]."""
-    command_clip: float
-    """The scaled command is clipped to [-command_clip, command_clip]."""
+    clip: float
+    """Every scaled ``proprio`` entry (frame terms and command) is clipped to [-clip, clip]."""
 
 
 @dataclass
@@ -103,6 +101,8 @@ class HeightScanContract:
     """Smallest y in the yaw-aligned base frame, m."""
     clip: list[float]
     """Values (surface z minus base z, m) are clipped to [clip[0], clip[1]]."""
+    scale: float
+    """The clipped values are multiplied by ``scale``."""
 
 
 @dataclass
@@ -191,13 +191,12 @@ class PolicyContract:
         if got != list(FRAME_TERMS):
             raise ContractError(f"contract observation.frame is {got}, expected {list(FRAME_TERMS)}")
         _check_all("observation.frame.scale", [t.scale for t in obs.frame], np.isfinite, "must be finite")
-        _check_all("observation.frame.clip", [t.clip for t in obs.frame], _positive, "must be > 0")
         if len(obs.command_scale) != 3:
             raise ContractError(
                 f"contract observation.command_scale has {len(obs.command_scale)} entries, expected 3"
             )
         _check_all("observation.command_scale", obs.command_scale, np.isfinite, "must be finite")
-        _check_all("observation.command_clip", [obs.command_clip], _positive, "must be > 0")
+        _check_all("observation.clip", [obs.clip], _positive, "must be > 0")
         scan = self.height_scan
         if (scan.nx, scan.ny) != SCAN_SHAPE:
             raise ContractError(f"contract height_scan is {scan.nx} x {scan.ny}, expected {SCAN_SHAPE}")
@@ -206,6 +205,7 @@ class PolicyContract:
             raise ContractError(
                 f"contract height_scan.clip = {scan.clip} must be finite with clip[0] < clip[1]"
             )
+        _check_all("height_scan.scale", [scan.scale], _positive, "must be > 0")
 
 
 def _positive(v: float) -> bool:

@@ -28,7 +28,7 @@ from tgmp_train.eval.rollouts import MethodRollouts, save_reference
 from tgmp_train.eval.terrains import EVAL_TERRAINS, TABLE_COLUMNS
 from tgmp_train.eval.trials import EvalStep, run_trials
 from tgmp_train.modules.actor_critic import ActorCritic
-from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM
+from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM, SCAN_SHAPE
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -101,7 +101,9 @@ class ScriptedEvalEnv:
 
 def tiny_actor_critic(seed: int) -> ActorCritic:
     torch.manual_seed(seed)
-    return ActorCritic(PROPRIO_DIM, SCAN_DIM, 4, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,))
+    return ActorCritic(
+        PROPRIO_DIM, SCAN_SHAPE, 4, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,)
+    )
 
 
 def save_checkpoint(model: ActorCritic, path: Path) -> Path:
@@ -166,32 +168,15 @@ def export_tiny(
     q0: list[float] | None = None,
     action_scale: float = 0.25,
 ) -> Path:
-    from tgmp_train.data.robot import POLICY_JOINT_NAMES
-    from tgmp_train.export import (
-        FRAME_TERMS,
-        HeightScanContract,
-        ObservationContract,
-        ObservationTerm,
-        PolicyContract,
-        export_onnx,
-    )
+    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
+    from tgmp_train.export import PolicyContract, export_onnx
 
-    contract = PolicyContract(
-        joint_names=list(POLICY_JOINT_NAMES),
-        q0=[0.0] * NUM_ACTIONS if q0 is None else list(q0),
-        action_scale=action_scale,
-        action_clip=100.0,
-        kp=[100.0] * NUM_ACTIONS,
-        kd=[2.0] * NUM_ACTIONS,
-        policy_dt=policy_dt,
-        observation=ObservationContract(
-            history_len=5,
-            frame=[ObservationTerm(name, size, 1.0, 100.0) for name, size in FRAME_TERMS],
-            command_scale=[1.0, 1.0, 1.0],
-            command_clip=100.0,
-        ),
-        height_scan=HeightScanContract(nx=9, ny=7, resolution=0.1, x_min=-0.1, y_min=-0.3, clip=[-1.0, 1.0]),
-    )
+    # The runtime's own default contract (Rust), adjusted to what the test needs.
+    data = tgmp.Policy.contract_template(100.0, 2.0, action_scale)
+    data["policy_dt"] = policy_dt
+    if q0 is not None:
+        data["q0"] = [float(v) for v in q0]
+    contract = PolicyContract.from_dict(data)
     return export_onnx(model, contract, path)
 
 

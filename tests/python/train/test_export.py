@@ -55,9 +55,9 @@ def kuavo_contract() -> dict:
         "policy_dt": 0.02,
         "observation": {
             "history_len": 5,
-            "frame": [{"name": n, "size": s, "scale": 1.0, "clip": 100.0} for n, s in FRAME],
+            "frame": [{"name": n, "size": s, "scale": 1.0} for n, s in FRAME],
             "command_scale": [1.0, 1.0, 1.0],
-            "command_clip": 100.0,
+            "clip": 100.0,
         },
         "height_scan": {
             "nx": 9,
@@ -66,6 +66,7 @@ def kuavo_contract() -> dict:
             "x_min": -0.1,
             "y_min": -0.3,
             "clip": [-2.0, 1.0],
+            "scale": 1.0,
         },
     }
 

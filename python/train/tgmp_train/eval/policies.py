@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from tgmp_train.eval.errors import PolicySourceError
-from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM
+from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE
 
 OnnxBackend = Literal["tract", "onnxruntime"]
 
@@ -124,7 +124,7 @@ def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
     weights = state["actor_critic"]
     model = ActorCritic(
         PROPRIO_DIM,
-        SCAN_DIM,
+        SCAN_SHAPE,
         int(state["num_privileged_obs"]),
         NUM_ACTIONS,
         actor_privileged=False,

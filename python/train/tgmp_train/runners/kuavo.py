@@ -141,11 +141,10 @@ class KuavoVecEnv:
             "observation": {
                 "history_len": 5,
                 "frame": [
-                    {"name": name, "size": size, "scale": float(scales[name]), "clip": clip}
-                    for name, size in FRAME_TERMS
+                    {"name": name, "size": size, "scale": float(scales[name])} for name, size in FRAME_TERMS
                 ],
                 "command_scale": [float(v) for v in obs_cfg["command_scale"]],
-                "command_clip": clip,
+                "clip": clip,
             },
             "height_scan": {
                 "nx": int(nx),
@@ -153,7 +152,8 @@ class KuavoVecEnv:
                 "resolution": float(env.scanner.resolution),
                 "x_min": float(x_min),
                 "y_min": float(y_min),
-                "clip": [float(v) for v in env.scanner.clip],
+                "clip": [float(v) for v in obs_cfg["height_scan_clip"]],
+                "scale": float(obs_cfg["height_scan_scale"]),
             },
         }
 
