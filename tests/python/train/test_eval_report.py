@@ -125,7 +125,7 @@ def test_run_trials_counts_and_records_the_first_trials_per_terrain() -> None:
         assert rollouts.num_trials == trials and rollouts.num_recorded == record
         assert sorted(rollouts.outcomes.tolist()) == sorted(e["outcome"] for e in first)
         for row, entry in enumerate(first[:record]):
-            steps = len(entry["q"]) - 1  # the ending step is not recorded
+            steps = len(entry["q"])  # every step, the ending one included
             assert rollouts.lengths[row] == steps
             np.testing.assert_allclose(
                 rollouts.joint_pos[row, :steps], np.array(entry["q"][:steps]), rtol=1e-6

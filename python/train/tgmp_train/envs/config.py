@@ -320,6 +320,21 @@ class EvalConfig:
     """Time allowed to traverse a tile, s."""
     forward_speed: float = 0.6
     """Forward velocity command during evaluation, m/s."""
+    start_jitter_longitudinal: float = 0.1
+    """Half-width of the uniform start-position offset along the tile heading, m. Every trial starts
+    at the tile's `TileInfo.start` plus this offset (drawn per trial), so a deterministic policy
+    meets a different start each trial; with the generators' default 1.5 m start platform, 0.1 m
+    keeps the robot well on it (the environment checks the jittered footprint lies on the platform
+    and raises otherwise). 0 starts every trial at the tile's start."""
+    start_jitter_lateral: float = 0.1
+    """Half-width of the uniform start-position offset across the tile heading, m (0: none)."""
+    start_jitter_yaw: float = 0.1
+    """Half-width of the uniform offset of the start yaw from the tile heading, rad (0: none; the
+    heading-hold command steers the robot back to the tile heading)."""
+    start_joint_noise: float = 0.02
+    """Half-width of the uniform noise on the 26 start joint positions around `RobotConfig.q0`, rad
+    (clipped to the joint limits; the PD targets stay at q0; 0: none). Start offsets come from a
+    random stream of their own seeded by `EnvConfig.seed`: same seed, same sequence of starts."""
 
 
 @dataclass

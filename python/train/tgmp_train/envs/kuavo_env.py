@@ -44,6 +44,13 @@ HISTORY_DIM = 420
 _RAY_LIFT = 1.0
 #: Longest downward ray, m.
 _RAY_MAX = 5.0
+#: Second entry of the seed of the evaluation start stream (`[EnvConfig.seed, _START_STREAM]`).
+_START_STREAM = 0x5747
+#: Half-extent of the robot's standing footprint around the base, m (feet ~0.25 m long, ~0.2 m
+#: apart): the part of the start platform a jittered start must keep under the robot.
+_FOOTPRINT = 0.25
+#: Largest height difference to the tile's start z that still counts as the start platform, m.
+_PLATFORM_TOL = 1e-6
 
 StyleRewardFn = Callable[["KuavoEnv"], torch.Tensor]
 
@@ -97,6 +104,9 @@ class KuavoEnv:
         self.device = torch.device(device)
         self.num_envs = n = cfg.num_envs
         self.rng = np.random.default_rng(cfg.seed)
+        # Evaluation start offsets: a stream of their own, so the sequence of starts depends only on
+        # the seed and the order of resets, not on the other draws of the environment.
+        self.start_rng = np.random.default_rng([cfg.seed, _START_STREAM])
         self.dt = cfg.sim.timestep * cfg.sim.decimation
         dr = cfg.domain_rand
         if not 0 <= dr.action_delay_steps[0] <= dr.action_delay_steps[1] <= cfg.sim.decimation:
@@ -118,6 +128,8 @@ class KuavoEnv:
             self.variants.models, cfg.sim.decimation, n, cfg.sim.nthread
         )
         self._init_geometry()
+        if evaluation:
+            self._check_start_jitter()
         self._init_buffers()
         self.style_reward: StyleRewardFn | None = None
         self.reset()
@@ -135,6 +147,50 @@ class KuavoEnv:
         )
         self._pending_history_reset = np.zeros(0, dtype=np.int64)
         self._terrain_floor = self.grid.terrain.bounds[0][2]
+
+    def _check_start_jitter(self) -> None:
+        """Check the evaluation start jitter keeps the robot's footprint on every start platform.
+
+        Casts one downward ray at each corner of the footprint-expanded jitter rectangle around each
+        tile's start; every corner must hit the ground at the start's height.
+
+        Raises:
+            ValueError: A jitter half-width is negative or not finite, or a jittered start can leave
+                a tile's start platform (the message names the tile kind).
+        """
+        ev = self.cfg.evaluation
+        widths = {
+            "start_jitter_longitudinal": ev.start_jitter_longitudinal,
+            "start_jitter_lateral": ev.start_jitter_lateral,
+            "start_jitter_yaw": ev.start_jitter_yaw,
+            "start_joint_noise": ev.start_joint_noise,
+        }
+        for name, value in widths.items():
+            if not (np.isfinite(value) and value >= 0.0):
+                raise ValueError(f"EvalConfig.{name} must be finite and >= 0, got {value}")
+        tiles = self.grid.tiles
+        corners = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+        half = np.array([ev.start_jitter_longitudinal, ev.start_jitter_lateral]) + _FOOTPRINT
+        local = corners * half  # (4, 2) along / across the heading
+        c, s = np.cos(tiles.heading), np.sin(tiles.heading)
+        dx = c[:, None] * local[None, :, 0] - s[:, None] * local[None, :, 1]
+        dy = s[:, None] * local[None, :, 0] + c[:, None] * local[None, :, 1]
+        origins = np.repeat(tiles.start[:, None, :], 4, axis=1)
+        origins[:, :, 0] += dx
+        origins[:, :, 1] += dy
+        origins[:, :, 2] += _RAY_LIFT
+        origins = origins.reshape(-1, 3)
+        down = np.tile(np.array([0.0, 0.0, -1.0]), (origins.shape[0], 1))
+        dist = self.grid.terrain.ray_cast(origins, down, _RAY_MAX).reshape(-1, 4)
+        ground = origins[:, 2].reshape(-1, 4) - dist
+        off = ~(np.abs(ground - tiles.start[:, 2:3]) <= _PLATFORM_TOL)  # NaN-safe: a miss is off
+        if np.any(off):
+            bad = sorted(set(tiles.kinds[np.any(off, axis=1)].tolist()))
+            raise ValueError(
+                f"EvalConfig start jitter (longitudinal {ev.start_jitter_longitudinal} m, lateral "
+                f"{ev.start_jitter_lateral} m, plus a {_FOOTPRINT} m footprint) leaves the start "
+                f"platform of the evaluation tile(s) {bad}"
+            )
 
     def _init_buffers(self) -> None:
         n, cfg = self.num_envs, self.cfg
@@ -183,6 +239,10 @@ class KuavoEnv:
     def reset(self) -> EnvObs:
         """Reset every robot (new tiles from the curriculum's start rows, new commands).
 
+        In evaluation mode every reset, here and when a trial ends in `step`, starts the robot at a
+        randomised pose on its tile's start platform (`EvalConfig.start_jitter_*`,
+        `EvalConfig.start_joint_noise`, drawn from `start_rng`, seeded by `EnvConfig.seed`).
+
         Returns:
             The first observations.
         """
@@ -207,6 +267,9 @@ class KuavoEnv:
             truncated: (N,) bool, ended by the time-out.
             info: `log` (dict of floats: `reward/<name>`, curriculum level, termination rates),
                 `expert_state_next` ((N, 64) s_{t+1} before any reset, for the discriminator),
+                `final_joint_pos`, `final_joint_torque`, `final_joint_acc` ((N, 26) float64 numpy
+                q in rad, tau in Nm, qddot in rad/s^2 at the end of this step before any reset: for a
+                robot whose episode ended here, the last state of that episode),
                 `episode` (per-term mean return of the episodes that ended, when any did),
                 `outcome` ((N,) int `Outcome`, evaluation mode only).
 
@@ -258,6 +321,9 @@ class KuavoEnv:
             self.episode_sums.setdefault(name, np.zeros(self.num_envs))
             self.episode_sums[name] += value
         info["expert_state_next"] = self._tensor(self._expert_state())
+        info["final_joint_pos"] = self.q.copy()
+        info["final_joint_torque"] = self.tau.copy()
+        info["final_joint_acc"] = self.qdd.copy()
 
         done_ids = np.flatnonzero(finished)
         if done_ids.size:
@@ -465,6 +531,9 @@ class KuavoEnv:
         tiles = self.grid.tiles
         start = tiles.start[self.tile[ids]]
         heading = tiles.heading[self.tile[ids]]
+        q = np.tile(self.q0, (k, 1))
+        if self.evaluation:
+            start, heading, q = self._evaluation_starts(start, heading)
         qpos = np.zeros((k, self.model.nq))
         qpos[:] = self.model.qpos0
         r = self.layout.qpos_root
@@ -472,7 +541,7 @@ class KuavoEnv:
         qpos[:, r + 2] += cfg.robot.base_height + cfg.robot.spawn_clearance
         qpos[:, r + 3] = np.cos(heading / 2.0)
         qpos[:, r + 6] = np.sin(heading / 2.0)
-        qpos[:, self.layout.qpos_joints] = self.q0
+        qpos[:, self.layout.qpos_joints] = q
         self.backend.set_state(ids, qpos, np.zeros((k, self.model.nv)))
         self.spawn_xy[ids] = start[:, :2]
         variants = self.rng.integers(0, len(self.variants.models), size=k)
@@ -499,6 +568,36 @@ class KuavoEnv:
         self.episode_steps[ids] = 0
         self._resample_commands(ids)
         self._pending_history_reset = np.union1d(self._pending_history_reset, ids)
+
+    def _evaluation_starts(
+        self, start: np.ndarray, heading: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Randomised starts of evaluation trials around the tiles' start poses (`EvalConfig`).
+
+        Draws, from `start_rng`, a (K, 2) offset uniform in +-(longitudinal, lateral) half-widths in
+        the tile-heading frame, a (K,) yaw offset and (K, 26) joint noise, in that order.
+
+        Args:
+            start: (K, 3) the tiles' start positions (x, y, ground z), m.
+            heading: (K,) the tiles' start yaws, rad.
+
+        Returns:
+            start: (K, 3) jittered start positions (same ground z: the platform is flat).
+            heading: (K,) jittered start yaws, rad.
+            q: (K, 26) start joint positions, rad, q0 plus noise clipped to the joint limits.
+        """
+        ev, k = self.cfg.evaluation, start.shape[0]
+        half = np.array([ev.start_jitter_longitudinal, ev.start_jitter_lateral])
+        along, across = (self.start_rng.uniform(-1.0, 1.0, size=(k, 2)) * half).T
+        yaw = self.start_rng.uniform(-1.0, 1.0, size=k) * ev.start_jitter_yaw
+        noise = self.start_rng.uniform(-1.0, 1.0, size=(k, NUM_ACTIONS)) * ev.start_joint_noise
+        c, s = np.cos(heading), np.sin(heading)
+        start = start.copy()
+        start[:, 0] += c * along - s * across
+        start[:, 1] += s * along + c * across
+        limits = self.layout.joint_limits
+        q = np.clip(self.q0 + noise, limits[:, 0], limits[:, 1])
+        return start, heading + yaw, q
 
     def _update_curriculum(self, ids: np.ndarray) -> None:
         cfg = self.cfg.terrain

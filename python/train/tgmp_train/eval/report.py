@@ -263,11 +263,13 @@ def _make_env(cfg: ReportConfig) -> tuple[Any, list[str]]:
         + ("" if cfg.env_config is None else f", settings from {cfg.env_config}")
         + ".",
     ]
-    if not cfg.domain_rand:
-        notes.append(
-            "Domain randomisation off: every trial on a tile starts from the tile's start pose with the "
-            "nominal robot, so repeated trials of a deterministic policy are identical."
-        )
+    ev = env_cfg.evaluation
+    notes.append(
+        "Trials start from randomised poses on each tile's start platform "
+        f"(+-{ev.start_jitter_longitudinal} m along and +-{ev.start_jitter_lateral} m across the heading, "
+        f"yaw +-{ev.start_jitter_yaw} rad, "
+        f"joints +-{ev.start_joint_noise} rad around q0), seeded by the environment seed."
+    )
     return KuavoEvaluationEnv(env), notes
 
 

@@ -8,9 +8,9 @@ together until every terrain has the requested number of trials, counts each rob
 terrain in start order, keeps the first ``record_trials`` trials per terrain step by step (joint
 positions, torques, accelerations) and the outcome of every trial.
 
-Steps are recorded from the state after each step. On the step that ends a trial the environment has
-already reset the robot, so that step's state is gone: recorded trials hold the steps before their last
-one.
+Steps are recorded from the state at the end of each step, before any reset: the environment reports
+the last state of a trial on the step that ends it (``KuavoEnv``'s ``info["final_joint_*"]``), so a
+recorded trial holds every one of its steps, the ending one included.
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ class EvalStep:
         obs: Observations for the next action (of the new trial for robots that were reset).
         outcome: Per robot, ``"running"`` or the outcome name of the trial that ended in this step,
             shape (N,), str.
-        joint_pos: Joint positions after the step, shape (N, 26), rad (meaningless for robots whose trial
-            ended and that were reset in this step).
-        joint_torque: Joint torques applied during the step, shape (N, 26), N m (same caveat).
-        joint_acc: Joint accelerations over the step, shape (N, 26), rad/s^2 (same caveat).
+        joint_pos: Joint positions at the end of the step, before any reset, shape (N, 26), rad: for a
+            robot whose trial ended in this step, the last state of that trial.
+        joint_torque: Joint torques applied during the step, shape (N, 26), N m (same: before any reset).
+        joint_acc: Joint accelerations over the step, shape (N, 26), rad/s^2 (same: before any reset).
     """
 
     obs: EvalObservations
@@ -92,7 +92,9 @@ class KuavoEvaluationEnv:
     """Adapts ``tgmp_train.envs.kuavo_env.KuavoEnv`` in evaluation mode to :class:`EvaluationEnv`.
 
     Robot ``i`` stays on tile ``env.tile[i]``; the environment reports the ``Outcome`` code of a trial in
-    ``info["outcome"]`` on the step it ends (``RUNNING`` otherwise) and resets the robot in that step.
+    ``info["outcome"]`` on the step it ends (``RUNNING`` otherwise) and resets the robot in that step, to
+    a randomised start (``EvalConfig``); the joint state of the step before that reset comes from
+    ``info["final_joint_pos"]``, ``info["final_joint_torque"]`` and ``info["final_joint_acc"]``.
 
     Args:
         env: A ``KuavoEnv`` built with ``evaluation=True``.
@@ -130,9 +132,9 @@ class KuavoEvaluationEnv:
         return EvalStep(
             obs,
             self._names[codes],
-            np.asarray(self.env.q),
-            np.asarray(self.env.tau),
-            np.asarray(self.env.qdd),
+            np.asarray(info["final_joint_pos"]),
+            np.asarray(info["final_joint_torque"]),
+            np.asarray(info["final_joint_acc"]),
         )
 
 
@@ -209,8 +211,7 @@ def run_trials(
             obs = result.obs
             outcome = np.asarray(result.outcome)
             ended = outcome != RUNNING
-            live = (trial_index >= 0) & ~ended
-            ids = np.flatnonzero(live)
+            ids = np.flatnonzero(trial_index >= 0)
             if ids.size:
                 if np.any(steps[ids] >= horizon):
                     raise EvalError(
