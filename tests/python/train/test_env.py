@@ -7,12 +7,9 @@ import numpy as np
 import pytest
 import torch
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
-from tgmp_train.envs.config import DEFAULT_URDF, DomainRandConfig, EvalConfig, TerrainConfig
+from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
 
 KINDS = TerrainConfig().kinds
-
-if not DEFAULT_URDF.is_file():
-    pytest.skip(f"robot URDF missing: {DEFAULT_URDF}", allow_module_level=True)
 
 
 def small_config(kinds: tuple[str, ...], num_envs: int = 2, **kwargs) -> EnvConfig:

@@ -11,11 +11,8 @@ import numpy as np
 import pytest
 import torch
 from tgmp_train.envs import EnvConfig, KuavoEnv, Outcome
-from tgmp_train.envs.config import DEFAULT_URDF, DomainRandConfig, EvalConfig, TerrainConfig
+from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
 from tgmp_train.eval.trials import KuavoEvaluationEnv, run_trials
-
-if not DEFAULT_URDF.is_file():
-    pytest.skip(f"robot URDF missing: {DEFAULT_URDF}", allow_module_level=True)
 
 EVAL_KINDS = EvalConfig().kinds
 

@@ -11,13 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
-from tgmp_train.envs.config import DEFAULT_URDF
 
 
 @pytest.mark.skipif(ctypes.util.find_library("EGL") is None, reason="no EGL library for off-screen rendering")
 def test_render_writes_png_frames(tmp_path: Path) -> None:
-    if not DEFAULT_URDF.is_file():
-        pytest.skip(f"robot URDF missing: {DEFAULT_URDF}")
     out = tmp_path / "frames"
     command = [
         sys.executable,

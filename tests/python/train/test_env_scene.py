@@ -5,7 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
-from tgmp_train.envs.config import DEFAULT_URDF, POLICY_JOINTS, RobotConfig, SimConfig
+from tgmp_train.envs.config import POLICY_JOINTS, RobotConfig, SimConfig
 from tgmp_train.envs.scene import ROBOT_PREFIX, SceneError, build_scene
 
 PLANE = '<mujoco><worldbody><geom name="ground" type="plane" size="20 20 1"/></worldbody></mujoco>'
@@ -13,8 +13,6 @@ PLANE = '<mujoco><worldbody><geom name="ground" type="plane" size="20 20 1"/></w
 
 @pytest.fixture(scope="module")
 def scene():
-    if not DEFAULT_URDF.is_file():
-        pytest.skip(f"robot URDF missing: {DEFAULT_URDF}")
     cfg = RobotConfig()
     _, model, layout = build_scene(cfg, SimConfig(), PLANE, friction=0.8)
     return cfg, model, layout

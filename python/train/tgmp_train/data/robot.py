@@ -14,6 +14,7 @@ import numpy.typing as npt
 import tgmp
 
 from tgmp_train.data.errors import WrongRobotError
+from tgmp_train.robot_assets import KUAVO_URDF
 
 #: The 26 policy joints in policy order (CONTRACTS section 1).
 POLICY_JOINT_NAMES: tuple[str, ...] = (
@@ -31,8 +32,8 @@ STATE_DIM: int = 2 * NUM_JOINTS + 3 * len(END_EFFECTOR_NAMES)
 
 
 def default_urdf_path() -> Path:
-    """The project's robot description, ``assets/robots/kuavo_s45/kuavo_s45.urdf`` in the repository."""
-    return Path(__file__).resolve().parents[4] / "assets" / "robots" / "kuavo_s45" / "kuavo_s45.urdf"
+    """The project's robot description (the repository's Kuavo 4Pro URDF), installed with the package."""
+    return KUAVO_URDF
 
 
 @dataclass(frozen=True)

@@ -15,11 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-#: Repository root (python/train/tgmp_train/envs/config.py -> four levels up).
-REPO_ROOT = Path(__file__).resolve().parents[4]
+from tgmp_train.robot_assets import KUAVO_URDF
 
-#: The project's robot description (CONTRACTS section 1).
-DEFAULT_URDF = REPO_ROOT / "assets" / "robots" / "kuavo_s45" / "kuavo_s45.urdf"
+#: The project's robot description (CONTRACTS section 1), installed with the package.
+DEFAULT_URDF = KUAVO_URDF
 
 #: Policy joints in policy order (CONTRACTS section 1).
 POLICY_JOINTS: tuple[str, ...] = (

@@ -1,0 +1,1 @@
+../../../../assets/robots/kuavo_s45/kuavo_s45.urdf
