@@ -369,12 +369,7 @@ class KuavoEnv:
         qpos[:, self.layout.qpos_joints] = q
         self.backend.set_state(ids, qpos, np.zeros((ids.size, self.model.nv)))
         self.backend.forward(ids, self._hold_ctrl(self.q0, ids.size))
-        self.actions[ids] = 0.0
-        self.last_actions[ids] = 0.0
-        self.last_last_actions[ids] = 0.0
-        self.targets[ids] = self.q0
-        self.last_qd[ids] = 0.0
-        self.qdd[ids] = 0.0
+        self._clear_actions(ids)
         self._read_state()
         self._geometry()
         return self._observations()
@@ -435,6 +430,19 @@ class KuavoEnv:
             self.push_torque[start] = axis * self.rng.uniform(*dr.push_torque, size=(k, 1))
             self.push_end[start] = t[start] + dr.push_duration
             self.push_start[start] = t[start] + self.rng.exponential(dr.push_interval, size=k)
+
+    def _clear_actions(self, ids: np.ndarray) -> None:
+        """Forgets the action history of robots ``ids``: targets back to q0, no velocity history.
+
+        Args:
+            ids: Robot indices (K,).
+        """
+        self.actions[ids] = 0.0
+        self.last_actions[ids] = 0.0
+        self.last_last_actions[ids] = 0.0
+        self.targets[ids] = self.q0
+        self.last_qd[ids] = 0.0
+        self.qdd[ids] = 0.0
 
     def _read_state(self, advance: bool = False) -> None:
         """Unpack the backend state into base, joint, foot and contact arrays.
@@ -557,12 +565,7 @@ class KuavoEnv:
         self.push_end[ids] = 0.0
         self.push_force[ids] = 0.0
         self.push_torque[ids] = 0.0
-        self.actions[ids] = 0.0
-        self.last_actions[ids] = 0.0
-        self.last_last_actions[ids] = 0.0
-        self.targets[ids] = self.q0
-        self.last_qd[ids] = 0.0
-        self.qdd[ids] = 0.0
+        self._clear_actions(ids)
         self.feet_air_time[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
