@@ -239,19 +239,7 @@ impl ElevationMap {
         window: usize,
         passes: usize,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let (grid, g) = self.inner.heights();
-        let mut out = vec![0.0; grid.len()];
-        let filler = &mut self.filler;
-        py.detach(|| {
-            filler.fill(
-                &grid,
-                g.rows,
-                g.cols,
-                FillOptions { window, passes },
-                &mut out,
-            )
-        })
-        .map_err(fill_err)?;
+        let (out, g) = self.fill_heights(py, window, passes)?;
         to_numpy(py, out, &[g.rows, g.cols])
     }
 
@@ -268,6 +256,28 @@ impl ElevationMap {
         window: usize,
         passes: usize,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let (filled, g) = self.fill_heights(py, window, passes)?;
+        sample(py, &sampler_of(scanner), &filled, g, base_pos, base_yaw)
+    }
+
+    fn __repr__(&self) -> String {
+        let g = self.inner.geometry();
+        format!(
+            "ElevationMap(shape=({}, {}), resolution={}, origin={:?})",
+            g.rows, g.cols, g.resolution, g.origin
+        )
+    }
+}
+
+impl ElevationMap {
+    /// The map's heights filled with `fill_nan_min(window, passes)` (GIL released), and its
+    /// geometry.
+    fn fill_heights(
+        &mut self,
+        py: Python<'_>,
+        window: usize,
+        passes: usize,
+    ) -> PyResult<(Vec<f64>, MapGeometry)> {
         let (grid, g) = self.inner.heights();
         let mut filled = vec![0.0; grid.len()];
         let filler = &mut self.filler;
@@ -281,15 +291,7 @@ impl ElevationMap {
             )
         })
         .map_err(fill_err)?;
-        sample(py, &sampler_of(scanner), &filled, g, base_pos, base_yaw)
-    }
-
-    fn __repr__(&self) -> String {
-        let g = self.inner.geometry();
-        format!(
-            "ElevationMap(shape=({}, {}), resolution={}, origin={:?})",
-            g.rows, g.cols, g.resolution, g.origin
-        )
+        Ok((filled, g))
     }
 }
 
