@@ -8,12 +8,12 @@
 //! passes stop early once no NaN is left or a pass changed nothing.
 //!
 //! The minimum filter is separable (the minimum over a square is the minimum over columns of
-//! minima over rows). Each 1-D pass of a window up to [`DIRECT_MAX_WINDOW`] takes the minimum
-//! of shifted copies of whole lines (`window - 1` vectorised comparisons per cell; the column
-//! pass only on rows that hold a NaN); wider
-//! windows use the van Herk / Gil-Werman scheme (block-wise prefix and suffix minima: three
-//! comparisons per cell whatever the window). NaN is read as `+inf` inside the filter; an
-//! `+inf` result means "no finite value".
+//! minima over rows). Windows up to [`DIRECT_MAX_WINDOW`] are compiled per size: the row pass
+//! and the column pass are each one branch-free loop over `window` shifted lines of a
+//! `+inf`-padded copy (the column pass only on rows that hold a NaN, fused with writing the
+//! result), which the compiler vectorises; wider windows use the van Herk / Gil-Werman scheme
+//! (block-wise prefix and suffix minima: three comparisons per cell whatever the window).
+//! NaN is read as `+inf` inside the filter; an `+inf` result means "no finite value".
 
 use crate::error::FillError;
 
@@ -80,11 +80,12 @@ pub struct FillReport {
 /// size allocates nothing after the first call.
 #[derive(Debug, Clone, Default)]
 pub struct Filler {
-    /// The current pass's input with NaN as `+inf`.
+    /// The current pass's input with NaN as `+inf`: one padded line for small windows, the
+    /// whole grid for wide ones.
     source: Vec<f64>,
-    /// Row-pass result.
+    /// Row-pass result: a ring of `window` rows for small windows, the whole grid for wide ones.
     rows_min: Vec<f64>,
-    /// Column-pass result.
+    /// Column-pass result (wide windows).
     min: Vec<f64>,
     /// Prefix and suffix minima of one line (padded).
     prefix: Vec<f64>,
@@ -127,16 +128,24 @@ impl Filler {
                 });
             }
         }
-        let mut unknown_before = 0;
-        for (index, &v) in grid.iter().enumerate() {
-            if v.is_infinite() {
-                return Err(FillError::Infinite {
-                    row: index / cols,
-                    col: index % cols,
-                    value: v,
-                });
-            }
-            unknown_before += usize::from(v.is_nan());
+        // Counters add with `wrapping_add`: a count of cells cannot overflow, and the overflow
+        // check of the dev profile would keep these loops from vectorising.
+        let mut unknown_before = 0_usize;
+        let mut infinite = false;
+        for &v in grid {
+            unknown_before = unknown_before.wrapping_add(usize::from(v.is_nan()));
+            infinite |= v.is_infinite();
+        }
+        if infinite {
+            let index = grid
+                .iter()
+                .position(|v| v.is_infinite())
+                .unwrap_or_default();
+            return Err(FillError::Infinite {
+                row: index / cols,
+                col: index % cols,
+                value: grid[index],
+            });
         }
         out.copy_from_slice(grid);
         let mut report = FillReport {
@@ -158,8 +167,12 @@ impl Filler {
 
     /// One pass in place on `grid`; returns how many NaN cells it filled.
     fn pass(&mut self, grid: &mut [f64], rows: usize, cols: usize, radius: usize) -> usize {
-        if radius <= DIRECT_MAX_WINDOW / 2 {
-            return self.pass_direct(grid, rows, cols, radius);
+        match radius {
+            0 => return 0,
+            1 => return self.pass_direct::<1, 3>(grid, rows, cols),
+            2 => return self.pass_direct::<2, 5>(grid, rows, cols),
+            3 => return self.pass_direct::<3, DIRECT_MAX_WINDOW>(grid, rows, cols),
+            _ => {}
         }
         let n = rows * cols;
         self.source.clear();
@@ -188,37 +201,41 @@ impl Filler {
         self.apply(grid)
     }
 
-    /// [`Self::pass`] for small windows. `f64::min` ignores a NaN operand, so the grid is read
-    /// as is (no `+inf` copy) and a NaN minimum means "no finite value in the window".
-    fn pass_direct(&mut self, grid: &mut [f64], rows: usize, cols: usize, radius: usize) -> usize {
-        self.rows_min.resize(rows * cols, f64::NAN);
-        for (src, dst) in grid
-            .chunks_exact(cols)
-            .zip(self.rows_min.chunks_exact_mut(cols))
-        {
-            line_min_direct(src, dst, radius);
-        }
-        self.min.resize(cols, f64::NAN);
-        let column = &mut self.min[..cols];
+    /// [`Self::pass`] for small windows, with the radius `R` and the window `W = 2R + 1`
+    /// known at compile time.
+    ///
+    /// Rows are streamed: row `r` is copied with NaN as `+inf` into a line padded with `R`
+    /// cells of `+inf` on each side, its row minima (one branch-free loop over `W` shifted
+    /// slices) go into a ring of `W` rows, and then row `r - R`, whose `W` neighbours are all in
+    /// the ring (rows outside the grid as `+inf`), is filled from the ring's column minima if
+    /// it holds a NaN. A row is filled only after its own row minima were taken, so every
+    /// minimum reads the pass's input. The buffers are one line and `W` rows, whatever the map.
+    fn pass_direct<const R: usize, const W: usize>(
+        &mut self,
+        grid: &mut [f64],
+        rows: usize,
+        cols: usize,
+    ) -> usize {
+        self.source.clear();
+        self.source.resize(cols + 2 * R, f64::INFINITY);
+        self.rows_min.clear();
+        self.rows_min.resize(W * cols, f64::INFINITY);
         let mut filled = 0;
-        for i in 0..rows {
-            let row = &mut grid[i * cols..(i + 1) * cols];
-            if !row.iter().any(|v| v.is_nan()) {
-                continue;
-            }
-            column.copy_from_slice(&self.rows_min[i * cols..(i + 1) * cols]);
-            for a in i.saturating_sub(radius)..(i + radius + 1).min(rows) {
-                if a != i {
-                    let other = &self.rows_min[a * cols..(a + 1) * cols];
-                    for (d, &s) in column.iter_mut().zip(other) {
-                        *d = d.min(s);
-                    }
+        for r in 0..rows + R {
+            let slot = &mut self.rows_min[(r % W) * cols..(r % W + 1) * cols];
+            if r < rows {
+                let line = &mut self.source[R..R + cols];
+                for (p, &v) in line.iter_mut().zip(&grid[r * cols..(r + 1) * cols]) {
+                    *p = if v.is_nan() { f64::INFINITY } else { v };
                 }
+                window_min::<R>(&self.source, slot);
+            } else {
+                slot.fill(f64::INFINITY);
             }
-            for (g, &m) in row.iter_mut().zip(column.iter()) {
-                if g.is_nan() && !m.is_nan() {
-                    *g = m;
-                    filled += 1;
+            if r >= R {
+                let row = &mut grid[(r - R) * cols..(r - R + 1) * cols];
+                if row.iter().any(|v| v.is_nan()) {
+                    filled += column_fill::<W>(&self.rows_min, row);
                 }
             }
         }
@@ -254,19 +271,29 @@ pub fn fill_nan_min(
     Ok((out, report))
 }
 
-/// 1-D minimum over `[k - radius, k + radius]` (clipped) by shifted copies of the line,
-/// ignoring NaN (`f64::min`): NaN only where the whole window is NaN.
-fn line_min_direct(src: &[f64], dst: &mut [f64], radius: usize) {
-    let n = src.len();
-    dst.copy_from_slice(src);
-    for k in 1..=radius.min(n.saturating_sub(1)) {
-        for (d, &s) in dst[k..].iter_mut().zip(&src[..n - k]) {
-            *d = d.min(s);
-        }
-        for (d, &s) in dst[..n - k].iter_mut().zip(&src[k..]) {
-            *d = d.min(s);
-        }
+/// `dst[k] = min(padded[k..=k + 2R])` for a line padded with `R` values on each side.
+fn window_min<const R: usize>(padded: &[f64], dst: &mut [f64]) {
+    for (d, w) in dst.iter_mut().zip(padded.windows(2 * R + 1)) {
+        *d = w.iter().fold(w[0], |m, &v| lesser(m, v));
     }
+}
+
+/// Fills the NaN cells of `row` with the column minima of `block`, the `W` rows of row minima
+/// around it in any order (`+inf` = no finite value); returns how many it filled. One
+/// branch-free loop, so the random NaN pattern of a map costs no mispredictions.
+fn column_fill<const W: usize>(block: &[f64], row: &mut [f64]) -> usize {
+    let cols = row.len();
+    let lines: [&[f64]; W] = std::array::from_fn(|t| &block[t * cols..(t + 1) * cols]);
+    let mut filled = 0_usize;
+    for (j, g) in row.iter_mut().enumerate() {
+        let m = lines[1..]
+            .iter()
+            .fold(lines[0][j], |m, line| lesser(m, line[j]));
+        let fill = g.is_nan() & (m < f64::INFINITY);
+        filled = filled.wrapping_add(usize::from(fill));
+        *g = if fill { m } else { *g };
+    }
+    filled
 }
 
 /// 1-D van Herk / Gil-Werman minimum over `[k - radius, k + radius]` (clipped) of `src`.
