@@ -28,6 +28,12 @@
 //!   LiDARs on humanoids are usually fitted): the field of view spans 6 degrees above to 65
 //!   degrees below the horizon straight ahead, and flat ground is in view from about 0.7 m
 //!   ahead of the sensor, which covers the height-scan patch.
+//!
+//! Inverted is the default: it is the only one of the two under which the paper's 0.8 x 0.6 m
+//! patch in front of the robot is observable at all (the paper's robot walks down stairs on
+//! this map), so it is the one consistent with the robot the paper describes. On a new robot,
+//! check it once: standing on flat ground, the points the sensor returns from the floor 1-2 m
+//! ahead have sensor-frame z > 0 when the sensor is inverted and are absent when upright.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -53,9 +59,9 @@ const R2_STEP: [f64; 2] = [0.754_877_666_246_692_8, 0.569_840_290_998_053_3];
 #[serde(rename_all = "kebab-case")]
 pub enum MountOrientation {
     /// Sensor frame = `radar` frame.
-    #[default]
     Upright,
-    /// Sensor frame = `radar` frame rolled by 180 degrees about its x axis.
+    /// Sensor frame = `radar` frame rolled by 180 degrees about its x axis (the default).
+    #[default]
     Inverted,
 }
 

@@ -407,9 +407,10 @@ fn sample_patch<'py>(
 }
 
 /// The Kuavo LiDAR's sensor frame in `base_link` as `[x, y, z, qw, qx, qy, qz]` (7,), for head
-/// yaw and pitch (radians) and `inverted` (sensor rolled 180 degrees in the URDF `radar` frame).
+/// yaw and pitch (radians) and `inverted` (sensor rolled 180 degrees in the URDF `radar` frame,
+/// the default: the only mount under which the height-scan patch is in view).
 #[pyfunction]
-#[pyo3(signature = (head_yaw=0.0, head_pitch=0.0, inverted=false))]
+#[pyo3(signature = (head_yaw=0.0, head_pitch=0.0, inverted=true))]
 fn kuavo_lidar_mount<'py>(
     py: Python<'py>,
     head_yaw: f64,

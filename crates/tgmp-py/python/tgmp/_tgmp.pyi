@@ -355,9 +355,10 @@ def sample_patch(
     """
 
 def kuavo_lidar_mount(
-    head_yaw: float = 0.0, head_pitch: float = 0.0, inverted: bool = False
+    head_yaw: float = 0.0, head_pitch: float = 0.0, inverted: bool = True
 ) -> npt.NDArray[np.float64]:
-    """The Kuavo LiDAR sensor frame in base_link, (7,) = [x, y, z, qw, qx, qy, qz] (URDF `radar`)."""
+    """The Kuavo LiDAR sensor frame in base_link, (7,) = [x, y, z, qw, qx, qy, qz] (URDF `radar`;
+    inverted = sensor rolled 180 degrees, the default)."""
 
 # --- policy ---
 
