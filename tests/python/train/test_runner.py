@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tgmp_train.algorithms.amp import AMP, AMPConfig, DecoderExpertSource
@@ -23,7 +24,13 @@ from tgmp_train.algorithms.ppo import PPOConfig
 from tgmp_train.modules.cvae import TGMPCVAE, CVAEConfig
 from tgmp_train.modules.discriminator import Discriminator
 from tgmp_train.runners.experts import CVAEPrior
-from tgmp_train.runners.on_policy import OnPolicyRunner, PolicyConfig, RewardWeights, RunnerConfig
+from tgmp_train.runners.on_policy import (
+    OnPolicyRunner,
+    PolicyConfig,
+    RewardWeights,
+    RunnerConfig,
+    _EpisodeTracker,
+)
 from tgmp_train.runners.protocol import MotionPrior, StepResult, VecEnv
 from tgmp_train.runners.testing import LinearTrackingEnv
 
@@ -180,3 +187,18 @@ def test_episode_statistics_count_whole_episodes(tmp_path: Path) -> None:
     stats = OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardWeights(), cfg).learn(2)[-1]
     assert stats["episode/length"] == 5.0
     assert stats["episode/count"] == 3 * (2 * SMALL_PPO.num_steps_per_env // 5)
+    # Per-term episode sums over the 5 s maximum: no termination, tracking within its weight.
+    assert stats["episode/reward_termination"] == 0.0
+    assert 0.0 < stats["episode/reward_lin_vel_tracking"] <= 5.0
+    assert stats["episode/reward_action_rate"] < 0.0
+
+
+def test_episode_term_rewards_are_sums_over_the_maximum_duration(tmp_path: Path) -> None:
+    # Both robots' episodes end at their second step: a term's value is the mean of their episode
+    # sums divided by the maximum duration (10 steps of 0.02 s).
+    tracker = _EpisodeTracker(2, torch.device("cpu"), max_episode_seconds=10 * 0.02)
+    tracker.add(torch.zeros(2), torch.tensor([False, False]), {})
+    tracker.add(torch.ones(2), torch.tensor([True, True]), {"lin_vel_tracking": np.array([0.04, 0.08])})
+    stats = tracker.stats()
+    assert stats["episode/length"] == 2.0
+    assert stats["episode/reward_lin_vel_tracking"] == pytest.approx(0.06 / 0.2)

@@ -270,7 +270,8 @@ class KuavoEnv:
                 `final_joint_pos`, `final_joint_torque`, `final_joint_acc` ((N, 26) float64 numpy
                 q in rad, tau in Nm, qddot in rad/s^2 at the end of this step before any reset: for a
                 robot whose episode ended here, the last state of that episode),
-                `episode` (per-term mean return of the episodes that ended, when any did),
+                `episode` (name -> (K,) sum of each weighted reward term over the episodes of the
+                K robots that ended here, when any did),
                 `outcome` ((N,) int `Outcome`, evaluation mode only).
 
         Raises:
@@ -327,9 +328,7 @@ class KuavoEnv:
 
         done_ids = np.flatnonzero(finished)
         if done_ids.size:
-            info["episode"] = {
-                f"reward/{name}": float(v[done_ids].mean()) for name, v in self.episode_sums.items()
-            }
+            info["episode"] = {name: v[done_ids].copy() for name, v in self.episode_sums.items()}
             for v in self.episode_sums.values():
                 v[done_ids] = 0.0
             if not self.evaluation and self.cfg.terrain.curriculum:

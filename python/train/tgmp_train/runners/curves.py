@@ -11,9 +11,12 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-#: Scalars plotted by default: episode length, the two tracking terms, total reward, speed.
+#: Scalars plotted by default: episode length, the two tracking terms per episode (legged_gym's
+#: definition, see ``on_policy._EpisodeTracker``) and per step, total reward, speed.
 DEFAULT_TAGS: tuple[str, ...] = (
     "episode/length",
+    "episode/reward_lin_vel_tracking",
+    "episode/reward_ang_vel_tracking",
     "reward/lin_vel_tracking",
     "reward/ang_vel_tracking",
     "reward/total",

@@ -113,6 +113,7 @@ class KuavoVecEnv:
             time_outs=truncated,
             next_expert_state=info["expert_state_next"],
             log=info["log"],
+            episode_sums=info.get("episode", {}),
         )
 
     def policy_contract(self) -> dict:

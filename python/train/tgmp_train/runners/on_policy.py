@@ -112,16 +112,24 @@ EPISODE_WINDOW: int = 100
 
 
 class _EpisodeTracker:
-    """Running return and length of every robot's episode; means over the last finished ones."""
+    """Running return and length of every robot's episode; means over the last finished ones.
 
-    def __init__(self, num_envs: int, device: torch.device) -> None:
+    Per reward term it also averages the finished episodes' sums divided by the maximum episode
+    duration, logged as ``episode/reward_<name>`` (legged_gym's ``Episode/rew_<name>``): a
+    term's weight times its mean value when a robot tracks for a whole episode, less when it
+    falls early, so it rises both with survival and with the quality of the term.
+    """
+
+    def __init__(self, num_envs: int, device: torch.device, max_episode_seconds: float) -> None:
         self.returns = torch.zeros(num_envs, device=device)
         self.lengths = torch.zeros(num_envs, device=device)
         self.finished_returns: deque[float] = deque(maxlen=EPISODE_WINDOW)
         self.finished_lengths: deque[float] = deque(maxlen=EPISODE_WINDOW)
+        self.finished_terms: dict[str, deque[float]] = {}
+        self.max_episode_seconds = max_episode_seconds
         self.count = 0
 
-    def add(self, rewards: torch.Tensor, dones: torch.Tensor) -> None:
+    def add(self, rewards: torch.Tensor, dones: torch.Tensor, episode_sums: Mapping[str, np.ndarray]) -> None:
         self.returns += rewards
         self.lengths += 1
         ended = dones.nonzero().squeeze(-1)
@@ -131,15 +139,22 @@ class _EpisodeTracker:
             self.count += int(ended.numel())
             self.returns[ended] = 0.0
             self.lengths[ended] = 0.0
+        for name, sums in episode_sums.items():
+            window = self.finished_terms.setdefault(name, deque(maxlen=EPISODE_WINDOW))
+            window.extend((np.asarray(sums, dtype=np.float64) / self.max_episode_seconds).tolist())
 
     def stats(self) -> dict[str, float]:
         if not self.finished_lengths:
             return {}
-        return {
+        out = {
             "episode/length": float(np.mean(self.finished_lengths)),
             "episode/return": float(np.mean(self.finished_returns)),
             "episode/count": float(self.count),
         }
+        for name, window in self.finished_terms.items():
+            if window:
+                out[f"episode/reward_{name}"] = float(np.mean(window))
+        return out
 
 
 def seed_everything(seed: int) -> torch.Generator:
@@ -292,7 +307,7 @@ class OnPolicyRunner:
             sums["reward/total"] = sums.get("reward/total", 0.0) + rewards.mean().item()
             for key, value in result.log.items():
                 sums[key] = sums.get(key, 0.0) + float(value)
-            episodes.add(rewards, dones)
+            episodes.add(rewards, dones, result.episode_sums)
             rewards = rewards + gamma * values * time_outs.float()
             storage.add(
                 proprio=obs.proprio,
@@ -335,7 +350,9 @@ class OnPolicyRunner:
             self._writer = SummaryWriter(log_dir=str(self.cfg.log_dir))
         obs = self._to_device(self.env.reset())
         check_observations("env.reset", obs, self.env.num_envs, self.env.num_privileged_obs)
-        episodes = _EpisodeTracker(self.env.num_envs, self.device)
+        episodes = _EpisodeTracker(
+            self.env.num_envs, self.device, self.env.max_episode_length * self.env.step_dt
+        )
         start = self.iteration
         run: list[dict[str, float]] = []
         bar = tqdm(range(start, start + total), disable=not self.cfg.progress, desc="train", unit="it")

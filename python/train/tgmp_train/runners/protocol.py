@@ -27,6 +27,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
+import numpy as np
 import torch
 
 #: Policy joints = action size (CONTRACTS section 1).
@@ -85,6 +86,8 @@ class StepResult:
             ``obs.expert_state`` for robots that were not reset.
         log: Scalars to log under their own names, at least ``reward/<name>`` (batch mean of every
             weighted reward term), optionally others (``termination/<cause>``, curriculum level).
+        episode_sums: For the robots whose episode ended in this step, the episode's sum of each
+            weighted reward term (``name -> (K,)``, one value per ended robot); may be empty.
     """
 
     obs: Observations
@@ -93,6 +96,7 @@ class StepResult:
     time_outs: torch.Tensor
     next_expert_state: torch.Tensor
     log: Mapping[str, float] = field(default_factory=dict)
+    episode_sums: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 @runtime_checkable

@@ -94,6 +94,7 @@ class LinearTrackingEnv:
         self.step_height = torch.zeros(n)
         self.history = torch.zeros(n, HISTORY_LEN, ACTOR_FRAME_DIM)
         self.steps = torch.zeros(n, dtype=torch.long)
+        self.episode_sums: dict[str, torch.Tensor] = {}
 
     def _rand(self, *shape: int) -> torch.Tensor:
         return torch.rand(*shape, generator=self.generator)
@@ -163,10 +164,18 @@ class LinearTrackingEnv:
         }
         self.history = torch.cat([self.history[:, 1:], self._frame()[:, None]], dim=1)
         next_state = self._expert_state()
-        self._reset_ids(dones.nonzero().squeeze(-1))
+        ended = dones.nonzero().squeeze(-1)
+        self._reset_ids(ended)
         weighted = {
             k: self.reward_scale * self.group_weights[self.reward_groups[k]] * v for k, v in rewards.items()
         }
+        episode_sums = {}
+        for k, v in weighted.items():
+            sums = self.episode_sums.setdefault(k, torch.zeros(self.num_envs))
+            sums += v
+            if ended.numel():
+                episode_sums[k] = sums[ended].numpy().copy()
+                sums[ended] = 0.0
         log = {f"reward/{k}": v.mean().item() for k, v in weighted.items()}
         log["env/mean_step_height"] = self.step_height.mean().item()
         dev = self.device
@@ -177,6 +186,7 @@ class LinearTrackingEnv:
             time_outs=time_outs.to(dev),
             next_expert_state=next_state.to(dev),
             log=log,
+            episode_sums=episode_sums,
         )
 
     def policy_contract(self) -> dict:
