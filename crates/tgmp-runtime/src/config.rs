@@ -119,10 +119,15 @@ pub struct GainsConfig {
     pub stand_duration_s: f64,
     /// Velocity gain of the damping mode for every motor, N m s/rad.
     pub damping_kd: f64,
-    /// Position and velocity gains of the two head joints (held at 0), N m/rad and N m s/rad.
+    /// Position gain of the two head joints, N m/rad.
     pub head_kp: f64,
     /// Velocity gain of the head joints, N m s/rad.
     pub head_kd: f64,
+    /// Head pitch held while standing and walking, rad (head yaw is held at 0). The LiDAR sees
+    /// the whole 9 x 7 patch around a standing robot only with the head pitched down by at
+    /// least about 0.45 rad (at 0 the ground closer than about 0.7 m ahead is never in view);
+    /// within the URDF limit of 0.5236 rad.
+    pub head_pitch_rad: f64,
     /// Stand up automatically at the first valid robot state (otherwise wait for `Start`).
     pub auto_stand: bool,
     /// Walk automatically once standing is complete (otherwise wait for `Start`).
@@ -136,6 +141,7 @@ impl Default for GainsConfig {
             damping_kd: 3.0,
             head_kp: 20.0,
             head_kd: 1.0,
+            head_pitch_rad: 0.45,
             auto_stand: true,
             auto_walk: false,
         }
@@ -372,6 +378,16 @@ impl RuntimeConfig {
         non_negative("gains.damping-kd", self.gains.damping_kd)?;
         non_negative("gains.head-kp", self.gains.head_kp)?;
         non_negative("gains.head-kd", self.gains.head_kd)?;
+        // The Kuavo URDF's head-pitch limit is 0.5236 rad = pi / 6.
+        let head_limit = std::f64::consts::FRAC_PI_6;
+        if !(self.gains.head_pitch_rad.is_finite() && self.gains.head_pitch_rad.abs() <= head_limit)
+        {
+            return Err(ConfigError::Value {
+                key: "gains.head-pitch-rad",
+                value: self.gains.head_pitch_rad.to_string(),
+                reason: "must be finite and within the head-pitch limit of +-0.5236 rad",
+            });
+        }
         positive("safety.state-timeout-s", self.safety.state_timeout_s)?;
         positive("safety.map-timeout-s", self.safety.map_timeout_s)?;
         positive("safety.max-tilt-rad", self.safety.max_tilt_rad)?;

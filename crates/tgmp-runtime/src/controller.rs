@@ -6,6 +6,8 @@
 //! construction on; a tick allocates nothing (beyond what tract does inside inference).
 //! Given the same calls with the same arguments it produces the same commands bit for bit.
 
+use std::time::Instant;
+
 use tgmp_core::obs::{
     COMMAND_DIM, FrameInputs, NUM_ACTIONS, NUM_MOTORS, ObsError, ObservationBuilder, PROPRIO_DIM,
     SCAN_LEN,
@@ -84,6 +86,19 @@ impl Default for PolicyIo {
     }
 }
 
+/// Time spent in the stages of one tick, ns (zero for a stage that did not run).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StageTimes {
+    /// Sampling the 9 x 7 height scan from the elevation map.
+    pub patch_ns: u64,
+    /// Building the observation (history, scales, clips) and converting it for the network.
+    pub observation_ns: u64,
+    /// The policy network.
+    pub inference_ns: u64,
+    /// Everything else: fault checks, state machine, command and its clamps.
+    pub safety_ns: u64,
+}
+
 /// What one tick produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickOutput<'a> {
@@ -96,12 +111,15 @@ pub struct TickOutput<'a> {
     pub transitions: [Option<Transition>; 2],
     /// The policy's inputs and output when it ran this tick.
     pub policy_io: Option<&'a PolicyIo>,
+    /// Where the tick's time went.
+    pub stages: StageTimes,
 }
 
 /// Settings the controller takes from the config and the contract.
 #[derive(Debug, Clone, PartialEq)]
 struct Settings {
     q0: [f64; NUM_ACTIONS],
+    head_target: [f64; NUM_MOTORS - NUM_ACTIONS],
     kp: [f64; NUM_MOTORS],
     kd: [f64; NUM_MOTORS],
     action_scale: f64,
@@ -140,6 +158,7 @@ pub struct Controller<P> {
     stand_elapsed_s: f64,
     last_action: [f32; NUM_ACTIONS],
     io: PolicyIo,
+    stages: StageTimes,
     command: RobotCommand,
     status: RuntimeStatus,
 }
@@ -165,6 +184,7 @@ impl<P: ActionSource> Controller<P> {
         kd[..NUM_ACTIONS].copy_from_slice(&contract.kd[..NUM_ACTIONS]);
         let settings = Settings {
             q0,
+            head_target: [0.0, config.gains.head_pitch_rad],
             kp,
             kd,
             action_scale: contract.action_scale,
@@ -207,6 +227,7 @@ impl<P: ActionSource> Controller<P> {
             stand_elapsed_s: 0.0,
             last_action: [0.0; NUM_ACTIONS],
             io: PolicyIo::default(),
+            stages: StageTimes::default(),
             command: RobotCommand::default(),
             status: RuntimeStatus::default(),
         })
@@ -288,6 +309,8 @@ impl<P: ActionSource> Controller<P> {
 
     /// Runs one tick at `now_ns` (the runtime's monotonic clock).
     pub fn tick(&mut self, now_ns: u64, dt_s: f64) -> TickOutput<'_> {
+        let start = Instant::now();
+        self.stages = StageTimes::default();
         let mut faults = 0;
         let robot_present = match self.state_received_ns {
             Some(t) if now_ns.saturating_sub(t) <= self.settings.state_timeout_ns => true,
@@ -313,12 +336,14 @@ impl<P: ActionSource> Controller<P> {
             Some(t) if now_ns.saturating_sub(t) <= self.settings.map_timeout_ns => {}
             _ => faults |= fault::MAP_STALE,
         }
+        let patch_start = Instant::now();
         let scan_known = self.state.has_base_estimate == 1
             && self.terrain.sample(
                 &self.state.base_pos,
                 yaw_of(&self.state.base_quat),
                 &mut self.raw_scan,
             );
+        self.stages.patch_ns = elapsed_ns(patch_start);
         if !scan_known {
             faults |= fault::MAP_UNKNOWN;
         }
@@ -356,11 +381,15 @@ impl<P: ActionSource> Controller<P> {
         }
         faults |= self.write_command(now_ns);
         self.finish_status(now_ns, faults);
+        let st = &mut self.stages;
+        st.safety_ns =
+            elapsed_ns(start).saturating_sub(st.patch_ns + st.observation_ns + st.inference_ns);
         TickOutput {
             command: &self.command,
             status: &self.status,
             transitions,
             policy_io: ran_policy.then_some(&self.io),
+            stages: self.stages,
         }
     }
 
@@ -386,6 +415,7 @@ impl<P: ActionSource> Controller<P> {
     /// Builds the observation (with `tgmp_core::obs::ObservationBuilder`, as in training) and
     /// runs the policy; on failure returns the fault bit.
     fn run_policy(&mut self) -> Result<(), u64> {
+        let obs_start = Instant::now();
         let gravity = safety::projected_gravity(&self.state.base_quat);
         let frame = FrameInputs {
             base_ang_vel: &self.state.gyro,
@@ -411,9 +441,13 @@ impl<P: ActionSource> Controller<P> {
         for (d, s) in self.io.height_scan.iter_mut().zip(&self.scan64) {
             *d = *s as f32;
         }
-        self.policy
-            .act(&self.io.proprio, &self.io.height_scan, &mut self.io.action)
-            .map_err(|_| fault::POLICY_ERROR)?;
+        let inference_start = Instant::now();
+        self.stages.observation_ns = inference_start.duration_since(obs_start).as_nanos() as u64;
+        let result = self
+            .policy
+            .act(&self.io.proprio, &self.io.height_scan, &mut self.io.action);
+        self.stages.inference_ns = elapsed_ns(inference_start);
+        result.map_err(|_| fault::POLICY_ERROR)?;
         if !self.io.action.iter().all(|a| a.is_finite()) {
             return Err(fault::NONFINITE_ACTION);
         }
@@ -466,7 +500,7 @@ impl<P: ActionSource> Controller<P> {
                 }
             }
         }
-        c.q_target[NUM_ACTIONS..].fill(0.0);
+        c.q_target[NUM_ACTIONS..].copy_from_slice(&s.head_target);
         c.mode = MotorMode::Position as u32;
         c.kp = s.kp;
         c.kd = s.kd;
@@ -499,6 +533,10 @@ impl<P: ActionSource> Controller<P> {
         st.active_faults = faults;
         st.seen_faults |= faults;
     }
+}
+
+fn elapsed_ns(since: Instant) -> u64 {
+    since.elapsed().as_nanos() as u64
 }
 
 #[cfg(test)]

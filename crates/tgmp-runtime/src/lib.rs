@@ -29,6 +29,7 @@
 pub mod config;
 pub mod contract;
 pub mod controller;
+pub mod latency;
 pub mod msg;
 pub mod policy;
 pub mod robot;

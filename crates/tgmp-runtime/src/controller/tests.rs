@@ -122,7 +122,7 @@ fn waits_stands_up_then_walks() {
             "joint {i}: {got} vs {want}"
         );
     }
-    assert_eq!(out.command.q_target[26..], [0.0, 0.0]);
+    assert_eq!(out.command.q_target[26..], [0.0, cfg.gains.head_pitch_rad]);
     assert_eq!(out.command.kp[0], 80.0);
     assert_eq!(out.command.kp[27], cfg.gains.head_kp);
     assert!(out.status.transitions >= 2);

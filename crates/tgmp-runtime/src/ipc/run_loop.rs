@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use crate::config::RuntimeConfig;
 use crate::controller::{ActionSource, Controller};
+use crate::latency::StageLatencies;
 use crate::log::{LogError, LogSummary, Logger};
 use crate::msg::{ElevationMap, OperatorCommand, RobotCommand, RobotState, RuntimeStatus};
 use crate::state_machine::{Mode, fault};
@@ -37,7 +38,7 @@ pub struct RunOptions {
 }
 
 /// What a run did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct RunSummary {
     /// Ticks run.
     pub ticks: u64,
@@ -51,6 +52,8 @@ pub struct RunSummary {
     pub deadline_misses: u64,
     /// Longest tick, ns.
     pub max_tick_ns: u64,
+    /// Latency per stage of the ticks (see [`crate::latency::STAGES`]).
+    pub latencies: StageLatencies,
     /// The log, when one was written.
     pub log: Option<LogSummary>,
 }
@@ -92,6 +95,7 @@ pub fn run<P: ActionSource>(
     let now_ns = || epoch.elapsed().as_nanos() as u64;
     let mut next = Instant::now();
     let mut summary = RunSummary::default();
+    let mut latencies = StageLatencies::default();
     let status_every = u64::from(config.rates.status_every_ticks);
     loop {
         let wait = next.saturating_duration_since(Instant::now());
@@ -131,7 +135,17 @@ pub fn run<P: ActionSource>(
         if let Some(l) = &logger {
             controller.set_log_drops(l.drops());
         }
+        let tick_start = Instant::now();
+        latencies.record(0, tick_start.duration_since(start).as_nanos() as u64);
         let out = controller.tick(now, dt);
+        let stages = out.stages;
+        latencies.record(1, stages.patch_ns);
+        if out.policy_io.is_some() {
+            latencies.record(2, stages.observation_ns);
+            latencies.record(3, stages.inference_ns);
+        }
+        latencies.record(4, stages.safety_ns);
+        let publish_start = Instant::now();
         match services::send(&command_pub, &names.robot_command, out.command) {
             Ok(()) => summary.commands += 1,
             Err(e) => eprintln!("tgmp-runtime: {e}"),
@@ -141,6 +155,8 @@ pub fn run<P: ActionSource>(
         if publish_status && let Err(e) = services::send(&status_pub, &names.status, out.status) {
             eprintln!("tgmp-runtime: {e}");
         }
+        let log_start = Instant::now();
+        latencies.record(5, log_start.duration_since(publish_start).as_nanos() as u64);
         if let Some(l) = &logger {
             l.tick(now, dt, out.status.tick, out.status.mode, out.policy_io);
             l.command(out.command);
@@ -162,8 +178,10 @@ pub fn run<P: ActionSource>(
                 );
             }
         }
+        latencies.record(6, log_start.elapsed().as_nanos() as u64);
         summary.ticks += 1;
         let tick_ns = start.elapsed().as_nanos() as u64;
+        latencies.record(7, tick_ns);
         controller.record_timing(tick_ns, missed);
         if options.max_ticks.is_some_and(|m| summary.ticks >= m) {
             break;
@@ -188,6 +206,7 @@ pub fn run<P: ActionSource>(
     if let Some(l) = &logger {
         l.status(&status);
     }
+    summary.latencies = latencies;
     summary.final_mode = status.mode;
     summary.seen_faults = status.seen_faults;
     summary.deadline_misses = status.deadline_misses;
