@@ -2,7 +2,7 @@
 //!
 //! The control thread only moves fixed-size records into preallocated queue slots
 //! (`try_send`); when a queue is full the record is dropped and counted, never waited for.
-//! The writer thread encodes records to JSON and writes them into uncompressed MCAP chunks,
+//! The writer thread encodes records to JSON and writes them into zstd-compressed MCAP chunks,
 //! closing a chunk when it reaches `log.chunk-bytes` or is older than `log.max-chunk-age-s`, so
 //! a crash loses at most the open chunk. Dropping the handle (or [`Logger::finish`]) lets the
 //! thread drain the queues and write the summary and footer.
@@ -171,7 +171,7 @@ impl Logger {
             source,
         };
         let mut writer = mcap::WriteOptions::new()
-            .compression(None)
+            .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(config.chunk_bytes))
             .profile("")
             .library(concat!("tgmp-runtime ", env!("CARGO_PKG_VERSION")))
