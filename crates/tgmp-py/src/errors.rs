@@ -34,6 +34,12 @@ create_exception!(
     TgmpError,
     "An ONNX policy is unreadable, lacks a valid contract, or failed to run."
 );
+create_exception!(
+    _tgmp,
+    LinkError,
+    TgmpError,
+    "An iceoryx2 service of the runtime could not be opened, sent to or received from."
+);
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -42,5 +48,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TerrainError", py.get_type::<TerrainError>())?;
     m.add("PerceptionError", py.get_type::<PerceptionError>())?;
     m.add("PolicyError", py.get_type::<PolicyError>())?;
+    m.add("LinkError", py.get_type::<LinkError>())?;
     Ok(())
 }

@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 mod arrays;
 mod errors;
+mod link;
 mod obs;
 mod perception;
 mod policy;
@@ -23,5 +24,6 @@ fn _tgmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     terrain::register(m)?;
     perception::register(m)?;
     policy::register(m)?;
+    link::register(m)?;
     Ok(())
 }

@@ -380,3 +380,36 @@ class Policy:
         """The Kuavo 4Pro default contract with uniform gains."""
     def run(self, proprio: ArrayF, height_scan: ArrayF) -> npt.NDArray[np.float32]:
         """Actions (B, 26) float32 for `proprio` (B, 423) and `height_scan` (B, 63)."""
+
+# --- the robot side of the runtime's services (tgmp.RobotLink) ---
+
+class LinkError(TgmpError): ...
+
+POINT_CAPACITY: int
+
+class RobotLink:
+    """The robot side of the runtime's iceoryx2 services, for simulators (sim2sim)."""
+
+    def __init__(self, config: str | os.PathLike[str] | None = None, name: str = "tgmp-sim") -> None:
+        """Opens the services of the runtime TOML `config` (default names when None) as node `name`."""
+    def publish_state(
+        self,
+        time_ns: int,
+        q: ArrayF,
+        qdot: ArrayF,
+        tau: ArrayF,
+        base_quat: ArrayF,
+        gyro: ArrayF,
+        accel: ArrayF,
+        base_pos: ArrayF | None = None,
+        base_lin_vel: ArrayF | None = None,
+    ) -> None:
+        """Publishes tgmp/robot/state: joints (28,) in wire order, base_quat (4,) w x y z, gyro/accel (3,)."""
+    def publish_points(self, time_ns: int, sensor_pos: ArrayF, sensor_quat: ArrayF, points: ArrayF) -> None:
+        """Publishes tgmp/perception/points: points (N, 3) in the sensor frame, N <= POINT_CAPACITY."""
+    def send_operator(self, time_ns: int, velocity: ArrayF, request: str = "none") -> None:
+        """Publishes tgmp/operator/command; request is one of none, start, stop, damp."""
+    def receive_command(self) -> dict[str, Any] | None:
+        """The newest tgmp/robot/command since the last call (q_target, kp, kd, ..., mode), or None."""
+    def receive_status(self) -> dict[str, Any] | None:
+        """The newest tgmp/runtime/status since the last call, or None."""

@@ -88,6 +88,20 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
         .map_err(|e| ServiceError::Node(boxed(e)))
 }
 
+/// A node that leaves signal handling to its process (for a host such as the Python
+/// interpreter, which handles Ctrl-C itself).
+///
+/// # Errors
+/// [`ServiceError::Node`].
+pub fn passive_node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
+    let node_name = NodeName::new(name).map_err(|e| ServiceError::Node(boxed(e)))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| ServiceError::Node(boxed(e)))
+}
+
 fn open<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
