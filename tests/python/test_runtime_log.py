@@ -1,81 +1,20 @@
 """Runtime MCAP logs decode with the reference Python `mcap` reader (CONTRACTS section 7).
 
-Runs the real processes (``tgmp-runtime`` and ``tgmp-state-publisher``) over iceoryx2. The
-binaries are looked up in ``$TGMP_RUNTIME_BIN_DIR`` or the workspace's ``target/{debug,release}``
-(build them with ``cargo build -p tgmp-runtime``); the tests skip when they are absent.
+Runs the real processes (``tgmp-runtime`` and ``tgmp-state-publisher``) over iceoryx2 (binaries
+and config from the ``runtime_setup`` fixture of ``conftest.py``).
 """
 
 from __future__ import annotations
 
 import base64
 import json
-import os
 import pathlib
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
-import pytest
 from mcap.reader import make_reader
-
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-SCRIPT = ROOT / "crates" / "tgmp-runtime" / "tests" / "make_test_policy.py"
-URDF = ROOT / "assets" / "robots" / "kuavo_s45" / "kuavo_s45.urdf"
-
-
-def _bin_dir() -> pathlib.Path:
-    candidates = []
-    if "TGMP_RUNTIME_BIN_DIR" in os.environ:
-        candidates.append(pathlib.Path(os.environ["TGMP_RUNTIME_BIN_DIR"]))
-    candidates += [ROOT / "target" / "debug", ROOT / "target" / "release"]
-    for d in candidates:
-        if (d / "tgmp-runtime").exists() and (d / "tgmp-state-publisher").exists():
-            return d
-    reason = "tgmp-runtime binaries not built (cargo build -p tgmp-runtime, or set TGMP_RUNTIME_BIN_DIR)"
-    if os.environ.get("CI"):
-        pytest.fail(f"under CI the runtime binaries must exist: {reason}")
-    pytest.skip(reason)
-
-
-@pytest.fixture()
-def setup(tmp_path: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
-    """Builds a test policy and a config with per-test service names.
-
-    Returns:
-        The binaries' directory and the config file.
-    """
-    bins = _bin_dir()
-    template = subprocess.run(
-        [bins / "tgmp-runtime", "contract-template", "--kp", "80", "--kd", "2"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
-    (tmp_path / "contract.json").write_text(template)
-    policy = tmp_path / "policy.onnx"
-    subprocess.run(
-        [sys.executable, SCRIPT, "--contract", tmp_path / "contract.json", "--out", policy], check=True
-    )
-    prefix = f"tgmp-pytest/{os.getpid()}/{tmp_path.name}"
-    services = "\n".join(
-        f'{key} = "{prefix}/{name}"'
-        for key, name in [
-            ("robot-state", "robot/state"),
-            ("robot-command", "robot/command"),
-            ("points", "perception/points"),
-            ("elevation", "perception/elevation"),
-            ("operator", "operator/command"),
-            ("status", "runtime/status"),
-        ]
-    )
-    config = tmp_path / "runtime.toml"
-    config.write_text(
-        f'robot-urdf = "{URDF}"\npolicy = "{policy}"\n'
-        f"[gains]\nauto-walk = true\nstand-duration-s = 0.3\n[services]\n{services}\n"
-    )
-    return bins, config
 
 
 def _decode_all(path: pathlib.Path) -> dict[str, list[dict]]:
@@ -110,8 +49,8 @@ def _check_contents(by_topic: dict[str, list[dict]]) -> None:
     assert all(len(c["q_target"]) == 28 for c in commands)
 
 
-def test_a_run_log_decodes(setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path) -> None:
-    bins, config = setup
+def test_a_run_log_decodes(runtime_setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path) -> None:
+    bins, config = runtime_setup
     log = tmp_path / "run.mcap"
     pub = subprocess.Popen([bins / "tgmp-state-publisher", "--config", config, "--duration", "4"])
     try:
@@ -130,9 +69,9 @@ def test_a_run_log_decodes(setup: tuple[pathlib.Path, pathlib.Path], tmp_path: p
 
 
 def test_sigint_mid_run_finishes_the_log(
-    setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path
+    runtime_setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path
 ) -> None:
-    bins, config = setup
+    bins, config = runtime_setup
     log = tmp_path / "run.mcap"
     pub = subprocess.Popen([bins / "tgmp-state-publisher", "--config", config, "--duration", "5"])
     rt = subprocess.Popen([bins / "tgmp-runtime", "run", "--config", config, "--log", log])

@@ -1,0 +1,94 @@
+"""Sim2sim: the MuJoCo Kuavo bridge against the real runtime and perception processes.
+
+``tgmp.RobotLink`` carries the runtime's own payload types over iceoryx2; the bridge runs the
+MuJoCo robot at 1 kHz and the runtime drives it. The log is decoded with the reference ``mcap``
+reader (an independent implementation of the format).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+import tgmp
+import tomllib
+from conftest import ROOT, URDF
+from mcap.reader import make_reader
+from tgmp_train.sim2sim import Sim2SimConfig, run
+
+Q = np.zeros(28)
+QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+V3 = np.zeros(3)
+
+
+BUNDLE = ROOT / "assets" / "sim2sim"
+
+
+def _link(config: pathlib.Path) -> tgmp.RobotLink:
+    return tgmp.RobotLink(config, name="tgmp-pytest-sim")
+
+
+def _bundled_config(runtime_config: pathlib.Path, tmp_path: pathlib.Path) -> pathlib.Path:
+    """The bundled sim2sim config (its policy and map) with the fixture's per-test services."""
+    services = runtime_config.read_text().split("[services]")[1]
+    config = tmp_path / "sim2sim.toml"
+    config.write_text(
+        f'robot-urdf = "{URDF}"\npolicy = "{BUNDLE / "policy.onnx"}"\n'
+        "[gains]\nstand-duration-s = 1.0\n[perception]\npublish-hz = 10.0\n"
+        f"[perception.map]\nlength-x = 4.0\nlength-y = 4.0\n[services]{services}"
+    )
+    return config
+
+
+def test_the_runtime_stands_the_simulated_robot_and_logs_it(
+    runtime_setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path
+) -> None:
+    bins, fixture_config = runtime_setup
+    config = _bundled_config(fixture_config, tmp_path)
+    log = tmp_path / "sim2sim.mcap"
+    # No start request: the runtime interpolates to q0 and holds it with the policy's PD gains.
+    cfg = Sim2SimConfig(
+        runtime_config=config, runtime=bins / "tgmp-runtime", duration=3.0, start_after=1e9, log=log
+    )
+    result = run(cfg)
+    assert result.runtime_exit == 0
+    # 50 Hz commands for most of 3 s, 500 Hz states, 10 Hz LiDAR frames.
+    assert result.commands > 100
+    assert result.states == 1500
+    assert result.clouds == 30
+    assert result.last_mode == "standing"
+    assert not result.fell, "the PD from the runtime's commands must hold the robot up"
+    assert abs(result.distance) < 0.05
+
+    topics: dict[str, int] = {}
+    maps = []
+    with open(log, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            topics[channel.topic] = topics.get(channel.topic, 0) + 1
+            if channel.topic.endswith("perception/elevation"):
+                maps.append(json.loads(message.data))
+    services = tomllib.loads(config.read_text())["services"]
+    assert topics[services["robot-state"]] > 1000
+    assert topics[services["robot-command"]] > 100
+    assert len(maps) > 10, "the perception process published maps from the simulated LiDAR"
+    assert maps[-1]["column_count"] == 80
+
+
+def test_the_link_rejects_bad_messages(runtime_setup: tuple[pathlib.Path, pathlib.Path]) -> None:
+    _, config = runtime_setup
+    link = _link(config)
+    with pytest.raises(ValueError, match=r"q must have shape \(28,\)"):
+        link.publish_state(0, np.zeros(26), Q, Q, QUAT, V3, V3)
+    bad = Q.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="qdot holds a non-finite value"):
+        link.publish_state(0, Q, bad, Q, QUAT, V3, V3)
+    with pytest.raises(ValueError, match="both base_pos and base_lin_vel"):
+        link.publish_state(0, Q, Q, Q, QUAT, V3, V3, base_pos=V3)
+    with pytest.raises(ValueError, match="more than the message capacity"):
+        link.publish_points(0, V3, QUAT, np.zeros((tgmp.POINT_CAPACITY + 1, 3)))
+    with pytest.raises(ValueError, match="request must be one of"):
+        link.send_operator(0, V3, "jump")
+    assert link.receive_command() is None
