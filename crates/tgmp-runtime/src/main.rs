@@ -12,6 +12,7 @@ use clap::{Arg, ArgAction, ArgMatches, Command, value_parser};
 use tgmp_runtime::config::RuntimeConfig;
 use tgmp_runtime::contract::PolicyContract;
 use tgmp_runtime::controller::Controller;
+use tgmp_runtime::ipc::demo::run_demo;
 use tgmp_runtime::ipc::perception::run_perception;
 use tgmp_runtime::ipc::{RunOptions, run};
 use tgmp_runtime::policy::Policy;
@@ -89,6 +90,22 @@ fn cli() -> Command {
                 ),
         )
         .subcommand(
+            Command::new("demo")
+                .about("The built-in default: replay the bundled sim2sim recording over iceoryx2 through the loop")
+                .arg(
+                    Arg::new("bundle")
+                        .long("bundle")
+                        .value_parser(value_parser!(PathBuf))
+                        .help("directory with runtime.toml, recording.mcap and the policy (default: assets/sim2sim)"),
+                )
+                .arg(
+                    Arg::new("log")
+                        .long("log")
+                        .value_parser(value_parser!(PathBuf))
+                        .help("MCAP log of the live run (default: in the temp directory)"),
+                ),
+        )
+        .subcommand(
             Command::new("contract-template")
                 .about("Print the Kuavo 4Pro default policy contract (JSON) with uniform gains")
                 .arg(Arg::new("kp").long("kp").default_value("100.0").value_parser(value_parser!(f64)))
@@ -112,9 +129,10 @@ fn main() -> ExitCode {
         Some(("replay", m)) => cmd_replay(m),
         Some(("perception", m)) => cmd_perception(m),
         Some(("contract-template", m)) => cmd_template(m),
+        Some(("demo", m)) => cmd_demo(m.get_one::<PathBuf>("bundle"), m.get_one::<PathBuf>("log")),
         _ => {
             print_overview();
-            ExitCode::SUCCESS
+            cmd_demo(None, None)
         }
     }
 }
@@ -136,6 +154,7 @@ fn print_overview() {
     );
     println!("  perception [--config FILE] [--count N]           points -> elevation maps");
     println!("  contract-template [--kp --kd --action-scale]     print a default policy contract");
+    println!("  demo [--bundle DIR] [--log OUT.mcap]             the built-in default (below)");
     println!();
     println!("Services (iceoryx2 publish-subscribe):");
     let s = &config.services;
@@ -159,8 +178,64 @@ fn print_overview() {
         config.robot_urdf.display()
     );
     println!();
-    println!("No bundled sim2sim recording or trained policy ships yet, so there is no built-in");
-    println!("demo run; `tgmp-runtime run --config FILE` needs a policy exported with a contract.");
+    println!(
+        "With no subcommand: the demo. A bundled sim2sim recording is published over iceoryx2"
+    );
+    println!("as a live robot would, through the whole control loop, then replayed from the file.");
+    println!();
+}
+
+/// The bundled sim2sim run of the source tree.
+fn default_bundle() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/sim2sim")
+}
+
+fn cmd_demo(bundle: Option<&PathBuf>, log: Option<&PathBuf>) -> ExitCode {
+    let dir = bundle.cloned().unwrap_or_else(default_bundle);
+    let log = log.cloned().unwrap_or_else(|| {
+        std::env::temp_dir().join(format!("tgmp-demo-{}.mcap", std::process::id()))
+    });
+    println!(
+        "demo: playing {} over iceoryx2 ...",
+        dir.join("recording.mcap").display()
+    );
+    let s = match run_demo(&dir, &log) {
+        Ok(s) => s,
+        Err(e) => return setup_error(&format!("demo: {e}")),
+    };
+    let run = &s.run;
+    let mode = Mode::from_u32(run.final_mode).map_or("unknown", Mode::name);
+    let faults: Vec<_> = fault::names(run.seen_faults).collect();
+    println!(
+        "live loop: {} ticks ({} recorded), {} messages published by the robot thread, {} commands sent",
+        run.ticks, s.recorded_ticks, s.published, run.commands
+    );
+    println!(
+        "           final mode {mode}, faults seen [{}], {} deadline misses",
+        faults.join(", "),
+        run.deadline_misses
+    );
+    print!("{}", run.latencies.table());
+    if let Some(l) = &run.log {
+        println!(
+            "log: {} ({} messages, {} dropped)",
+            s.log.display(),
+            l.messages,
+            l.drops
+        );
+    }
+    let r = &s.replay;
+    println!(
+        "replay of the recording with the bundled policy: {} ticks, {} with the policy, {} bit-identical actions, max |diff| {:e}",
+        r.ticks, r.policy_ticks, r.identical, r.max_abs_diff
+    );
+    if r.bit_identical() {
+        println!("actions match the recording: yes (bit for bit)");
+        ExitCode::SUCCESS
+    } else {
+        println!("actions match the recording: NO");
+        ExitCode::from(EXIT_REPLAY_DIFFERS)
+    }
 }
 
 /// Config, robot and policy, checked against each other; an error message on failure.
@@ -221,6 +296,7 @@ fn cmd_run(m: &ArgMatches) -> ExitCode {
                 s.deadline_misses,
                 s.max_tick_ns as f64 / 1e3
             );
+            print!("{}", s.latencies.table());
             if let Some(log) = s.log {
                 println!(
                     "tgmp-runtime: log {} messages, {} dropped",

@@ -116,6 +116,21 @@ impl ReplaySummary {
 /// # Errors
 /// [`ReplayError`] naming the file, metadata key or message that failed.
 pub fn replay(log: &Path, policy: Option<&Path>, out: &Path) -> Result<ReplaySummary, ReplayError> {
+    replay_with_config(log, policy, out, None)
+}
+
+/// [`replay`] with `config` in place of the logged config when given (for a log made on
+/// another machine, whose logged paths do not exist here; its service names must be the
+/// logged ones, as they select the messages).
+///
+/// # Errors
+/// As [`replay`].
+pub fn replay_with_config(
+    log: &Path,
+    policy: Option<&Path>,
+    out: &Path,
+    config: Option<RuntimeConfig>,
+) -> Result<ReplaySummary, ReplayError> {
     let bytes = std::fs::read(log).map_err(|source| ReplayError::Read {
         path: log.to_owned(),
         source,
@@ -142,7 +157,10 @@ pub fn replay(log: &Path, policy: Option<&Path>, out: &Path) -> Result<ReplaySum
             key,
         })
     };
-    let mut config = RuntimeConfig::from_toml_str(get(META_CONFIG)?)?;
+    let mut config = match config {
+        Some(c) => c,
+        None => RuntimeConfig::from_toml_str(get(META_CONFIG)?)?,
+    };
     let policy_path = match policy {
         Some(p) => p.to_owned(),
         None => PathBuf::from(get(META_POLICY)?),

@@ -562,3 +562,38 @@ fn the_perception_process_turns_points_into_elevation_maps() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("maps published"), "{stdout}");
 }
+
+/// The built-in default job: the bundled recording, published by a robot thread over iceoryx2,
+/// through the whole loop; then replayed from the file with the bundled policy, bit for bit.
+#[test]
+fn the_default_job_replays_the_bundled_recording() {
+    let dir = TempDir::new("demo");
+    let log = dir.path("demo.mcap");
+    let child = runtime()
+        .arg("demo")
+        .arg("--log")
+        .arg(&log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = wait_for(child, Duration::from_secs(120));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "demo failed: {stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("actions match the recording: yes"),
+        "{stdout}"
+    );
+    let ticks = read_log(&log)
+        .iter()
+        .filter(|(t, _, v)| t == "tgmp/runtime/tick" && v["policy_ran"] == true)
+        .count();
+    assert!(
+        ticks > 100,
+        "the policy ran in {ticks} ticks of the live loop"
+    );
+}

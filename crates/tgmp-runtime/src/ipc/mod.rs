@@ -1,6 +1,7 @@
-//! The inter-process runtime: iceoryx2 services, the control loop process and the perception
-//! process.
+//! The inter-process runtime: iceoryx2 services, the control loop process, the perception
+//! process and the built-in demo.
 
+pub mod demo;
 pub mod perception;
 pub mod run_loop;
 pub mod services;

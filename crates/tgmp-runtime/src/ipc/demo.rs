@@ -1,0 +1,267 @@
+//! The built-in default job (`tgmp-runtime` with no arguments): a bundled sim2sim recording
+//! played back over iceoryx2 as a live robot would publish it, through the whole control loop.
+//!
+//! A "robot" thread with its own iceoryx2 node publishes the recording's `tgmp/robot/state`,
+//! `tgmp/perception/elevation` and `tgmp/operator/command` messages at their recorded times;
+//! the control loop ([`super::run`]) runs against them exactly as against the robot (watchdog,
+//! state machine, policy, safety, MCAP log) for the recording's number of ticks. Services get a
+//! per-process prefix so the demo never talks to a real robot's services. Afterwards the
+//! recording itself is replayed through the same pipeline ([`crate::replay`]) with the bundled
+//! config (the recording's own paths are the recording machine's), which says whether the
+//! bundled policy reproduces the recorded actions bit for bit.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use crate::config::{ConfigError, RuntimeConfig, ServicesConfig};
+use crate::contract::ContractError;
+use crate::controller::{Controller, ControllerError};
+use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
+use crate::log::json::{self, DecodeError};
+use crate::msg::{ElevationMap, OperatorCommand, RobotState};
+use crate::policy::{Policy, PolicyLoadError};
+use crate::replay::{
+    META_CONFIG, META_CONTRACT, META_POLICY, ReplayError, ReplaySummary, replay_with_config,
+};
+use crate::robot::{RobotError, RobotLimits};
+
+use super::run_loop::{RunError, RunOptions, RunSummary, run};
+use super::services::{self, ServiceError};
+
+/// File names inside the bundle directory.
+pub const CONFIG_FILE: &str = "runtime.toml";
+/// The recording.
+pub const RECORDING_FILE: &str = "recording.mcap";
+
+/// Errors of the demo.
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    /// A bundled file is missing or unreadable.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The recording is not a valid MCAP file.
+    #[error("recording {path} is not a valid MCAP file: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The mcap error.
+        source: mcap::McapError,
+    },
+    /// The recording lacks its run metadata.
+    #[error("recording {0} has no `{RUN_METADATA}` metadata with the run's config")]
+    Metadata(PathBuf),
+    /// A recorded message does not decode.
+    #[error("recorded message {index} on `{topic}` does not decode: {source}")]
+    Decode {
+        /// Index in the file.
+        index: usize,
+        /// Its topic.
+        topic: String,
+        /// The problem.
+        source: DecodeError,
+    },
+    /// The bundled config is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The robot description could not be loaded.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+    /// The bundled policy could not be loaded.
+    #[error(transparent)]
+    Policy(#[from] PolicyLoadError),
+    /// The bundled policy does not fit the robot and config.
+    #[error("bundled policy contract does not fit: {0}")]
+    Contract(#[from] ContractError),
+    /// The controller could not be built.
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    /// The robot thread's services failed.
+    #[error(transparent)]
+    Service(#[from] ServiceError),
+    /// The control loop failed.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// The replay of the recording failed.
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+}
+
+/// One recorded input, at its offset from the first one.
+#[derive(Debug, Clone)]
+enum Input {
+    State(Box<RobotState>),
+    Map(Box<ElevationMap>),
+    Operator(OperatorCommand),
+}
+
+/// What the demo did.
+#[derive(Debug, Clone)]
+pub struct DemoSummary {
+    /// The recording played.
+    pub recording: PathBuf,
+    /// The live run's log.
+    pub log: PathBuf,
+    /// Messages the robot thread published.
+    pub published: u64,
+    /// Ticks in the recording.
+    pub recorded_ticks: u64,
+    /// The live control loop.
+    pub run: RunSummary,
+    /// The recording replayed through the pipeline with the bundled policy.
+    pub replay: ReplaySummary,
+}
+
+/// Plays the bundle in `dir` (`runtime.toml`, `recording.mcap`, the policy the config names)
+/// and writes the live run's log to `log`.
+///
+/// # Errors
+/// [`DemoError`] naming the file, message or service that failed.
+pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
+    let recording = dir.join(RECORDING_FILE);
+    let bytes = std::fs::read(&recording).map_err(|source| DemoError::Read {
+        path: recording.clone(),
+        source,
+    })?;
+    let (inputs, recorded_ticks) = read_inputs(&recording, &bytes)?;
+
+    let bundled = RuntimeConfig::from_file(&dir.join(CONFIG_FILE))?;
+    let mut config = bundled.clone();
+    config.services = prefixed(
+        &config.services,
+        &format!("tgmp-demo/{}", std::process::id()),
+    );
+    config.log.path = log.to_owned();
+    let limits = RobotLimits::from_urdf_file(&config.robot_urdf)?;
+    let policy = Policy::load(&config.policy)?;
+    let contract = policy.contract().clone();
+    contract.check(&limits, &config)?;
+    let mut metadata = BTreeMap::new();
+    metadata.insert(
+        META_CONFIG.to_owned(),
+        toml::to_string(&config).unwrap_or_default(),
+    );
+    metadata.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
+    metadata.insert(META_POLICY.to_owned(), config.policy.display().to_string());
+    let policy_path = config.policy.clone();
+    let mut controller = Controller::new(&config, &contract, limits, policy)?;
+
+    let names = config.services.clone();
+    let robot = thread::Builder::new()
+        .name("tgmp-demo-robot".into())
+        .spawn(move || publish(&names, &inputs))
+        .map_err(|source| DemoError::Read {
+            path: recording.clone(),
+            source,
+        })?;
+    let options = RunOptions {
+        max_ticks: Some(recorded_ticks),
+        verbose: false,
+    };
+    let run_summary = run(&config, &mut controller, &options, metadata)?;
+    let published = robot.join().unwrap_or(Ok(0))?;
+
+    let replay_out = log.with_extension("replay.mcap");
+    let replay_summary =
+        replay_with_config(&recording, Some(&policy_path), &replay_out, Some(bundled))?;
+    Ok(DemoSummary {
+        recording,
+        log: log.to_owned(),
+        published,
+        recorded_ticks,
+        run: run_summary,
+        replay: replay_summary,
+    })
+}
+
+/// The recorded robot-side inputs with their offsets, and the number of recorded ticks.
+fn read_inputs(path: &Path, bytes: &[u8]) -> Result<(Vec<(Duration, Input)>, u64), DemoError> {
+    let mcap_err = |source| DemoError::Mcap {
+        path: path.to_owned(),
+        source,
+    };
+    let mut services = None;
+    for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
+        if let mcap::records::Record::Metadata(m) = record.map_err(mcap_err)?
+            && m.name == RUN_METADATA
+            && let Some(text) = m.metadata.get(META_CONFIG)
+        {
+            services = Some(RuntimeConfig::from_toml_str(text)?.services);
+        }
+    }
+    let names = services.ok_or_else(|| DemoError::Metadata(path.to_owned()))?;
+    let mut inputs = Vec::new();
+    let mut ticks = 0;
+    let mut first = None;
+    for (index, message) in mcap::MessageStream::new(bytes)
+        .map_err(mcap_err)?
+        .enumerate()
+    {
+        let message = message.map_err(mcap_err)?;
+        let topic = message.channel.topic.as_str();
+        let decode_err = |source| DemoError::Decode {
+            index,
+            topic: topic.to_owned(),
+            source,
+        };
+        let input = if topic == names.robot_state {
+            Input::State(Box::new(
+                json::decode_state(&message.data).map_err(decode_err)?,
+            ))
+        } else if topic == names.elevation {
+            Input::Map(json::decode_elevation(&message.data).map_err(decode_err)?)
+        } else if topic == names.operator {
+            Input::Operator(json::decode_operator(&message.data).map_err(decode_err)?)
+        } else {
+            if topic == TICK_TOPIC {
+                ticks += 1;
+            }
+            continue;
+        };
+        let t0 = *first.get_or_insert(message.log_time);
+        let offset = Duration::from_nanos(message.log_time.saturating_sub(t0));
+        inputs.push((offset, input));
+    }
+    Ok((inputs, ticks))
+}
+
+/// `names` with every service under `prefix`.
+fn prefixed(names: &ServicesConfig, prefix: &str) -> ServicesConfig {
+    let p = |name: &str| format!("{prefix}/{name}");
+    ServicesConfig {
+        robot_state: p(&names.robot_state),
+        robot_command: p(&names.robot_command),
+        points: p(&names.points),
+        elevation: p(&names.elevation),
+        operator: p(&names.operator),
+        status: p(&names.status),
+    }
+}
+
+/// The robot thread: publishes every input at its offset; returns how many it sent.
+fn publish(names: &ServicesConfig, inputs: &[(Duration, Input)]) -> Result<u64, DemoError> {
+    let node = services::passive_node("tgmp-demo-robot")?;
+    let state_pub = services::publisher::<RobotState>(&node, &names.robot_state)?;
+    let map_pub = services::publisher::<ElevationMap>(&node, &names.elevation)?;
+    let operator_pub = services::publisher::<OperatorCommand>(&node, &names.operator)?;
+    let start = Instant::now();
+    let mut sent = 0;
+    for (offset, input) in inputs {
+        if let Some(wait) = offset.checked_sub(start.elapsed()) {
+            thread::sleep(wait);
+        }
+        match input {
+            Input::State(s) => services::send(&state_pub, &names.robot_state, s.as_ref())?,
+            Input::Map(m) => services::send(&map_pub, &names.elevation, m.as_ref())?,
+            Input::Operator(o) => services::send(&operator_pub, &names.operator, o)?,
+        }
+        sent += 1;
+    }
+    Ok(sent)
+}
