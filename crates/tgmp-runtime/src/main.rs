@@ -87,6 +87,12 @@ fn cli() -> Command {
                         .long("count")
                         .value_parser(value_parser!(u64))
                         .help("stop after publishing this many maps"),
+                )
+                .arg(
+                    Arg::new("log")
+                        .long("log")
+                        .value_parser(value_parser!(PathBuf))
+                        .help("MCAP log of the received point clouds and the published maps"),
                 ),
         )
         .subcommand(
@@ -152,7 +158,7 @@ fn print_overview() {
     println!(
         "  replay LOG.mcap [--policy P.onnx] --out NEW.mcap replay a log through the pipeline"
     );
-    println!("  perception [--config FILE] [--count N]           points -> elevation maps");
+    println!("  perception [--config FILE] [--count N] [--log L]  points -> elevation maps");
     println!("  contract-template [--kp --kd --action-scale]     print a default policy contract");
     println!("  demo [--bundle DIR] [--log OUT.mcap]             the built-in default (below)");
     println!();
@@ -367,12 +373,19 @@ fn cmd_perception(m: &ArgMatches) -> ExitCode {
         },
         None => RuntimeConfig::default(),
     };
-    match run_perception(&config, m.get_one::<u64>("count").copied()) {
+    let log = m.get_one::<PathBuf>("log").map(PathBuf::as_path);
+    match run_perception(&config, m.get_one::<u64>("count").copied(), log) {
         Ok(s) => {
             println!(
                 "perception: {} clouds ({} rejected), {} points fused, {} maps published",
                 s.clouds, s.rejected, s.fused_points, s.published
             );
+            if let Some(l) = s.log {
+                println!(
+                    "perception: log {} messages, {} dropped",
+                    l.messages, l.drops
+                );
+            }
             ExitCode::SUCCESS
         }
         Err(e) => {

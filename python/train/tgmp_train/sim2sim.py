@@ -77,6 +77,8 @@ class Sim2SimConfig:
     """``tgmp-runtime`` binary: when given, the perception process and the control loop are started."""
     log: Path | None = None
     """MCAP log of the control loop (``tgmp-runtime run --log``)."""
+    perception_log: Path | None = None
+    """MCAP log of the perception process: every point cloud and map (``tgmp-runtime perception --log``)."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """Robot description and joint dynamics (the training environment's)."""
 
@@ -310,6 +312,8 @@ def run(cfg: Sim2SimConfig) -> Sim2SimResult:
         return simulate(cfg, link)
     base = [str(cfg.runtime)]
     perception_cmd = [*base, "perception", "-c", str(cfg.runtime_config)]
+    if cfg.perception_log is not None:
+        perception_cmd += ["--log", str(cfg.perception_log)]
     perception = subprocess.Popen(perception_cmd, stderr=subprocess.PIPE)
     loop_cmd = [*base, "run", "-c", str(cfg.runtime_config)]
     if cfg.log is not None:

@@ -4,14 +4,19 @@
 //!
 //! Each cloud moves the map window to the sensor's (x, y) and is fused; clouds the map rejects
 //! (NaN pose, too many points...) are counted and leave the map as it was. The published grid is
-//! the raw map (NaN = unknown); the runtime fills it.
+//! the raw map (NaN = unknown); the runtime fills it. With a log path, every received cloud (as
+//! a `foxglove.PointCloud`) and every published map go into an MCAP log on the logger's thread.
 
+use std::collections::BTreeMap;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use tgmp_perception::{ElevationMap as Map, MapError, SensorPose};
 
 use crate::config::RuntimeConfig;
+use crate::log::{LogError, LogSummary, Logger};
 use crate::msg::{ElevationMap, GRID_CAPACITY, POINT_CAPACITY, PointCloud};
+use crate::replay::META_CONFIG;
 
 use super::services::{self, ServiceError};
 
@@ -24,6 +29,9 @@ pub enum PerceptionError {
     /// The map configuration is invalid.
     #[error("invalid elevation map configuration: {0}")]
     Map(#[from] MapError),
+    /// The log could not be created or finished.
+    #[error(transparent)]
+    Log(#[from] LogError),
     /// The configured map does not fit one message.
     #[error("the map has {cells} cells, a message holds {GRID_CAPACITY}")]
     TooLarge {
@@ -33,7 +41,7 @@ pub enum PerceptionError {
 }
 
 /// What a perception run did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct PerceptionSummary {
     /// Clouds received.
     pub clouds: u64,
@@ -43,15 +51,20 @@ pub struct PerceptionSummary {
     pub fused_points: u64,
     /// Maps published.
     pub published: u64,
+    /// The log, when one was written.
+    pub log: Option<LogSummary>,
 }
 
-/// Runs the perception process until `max_publishes` maps were sent or a termination signal.
+/// Runs the perception process until `max_publishes` maps were sent or a termination signal,
+/// logging clouds and maps to `log` when given.
 ///
 /// # Errors
-/// [`PerceptionError`] when a service cannot be opened or the map config is invalid.
+/// [`PerceptionError`] when a service cannot be opened, the map config is invalid or the log
+/// cannot be written.
 pub fn run_perception(
     config: &RuntimeConfig,
     max_publishes: Option<u64>,
+    log: Option<&Path>,
 ) -> Result<PerceptionSummary, PerceptionError> {
     let names = &config.services;
     let mut map = Map::new(config.perception.map.clone())?;
@@ -61,6 +74,18 @@ pub fn run_perception(
             cells: geometry.len(),
         });
     }
+    let mut logger = match log {
+        Some(path) => {
+            let mut meta = BTreeMap::new();
+            meta.insert(
+                META_CONFIG.to_owned(),
+                toml::to_string(config).unwrap_or_default(),
+            );
+            Some(Logger::create(path, &config.log, names, meta)?)
+        }
+        None => None,
+    };
+    let epoch = Instant::now();
     let node = services::node("tgmp-perception")?;
     let points_sub = services::subscriber::<PointCloud>(&node, &names.points)?;
     let map_pub = services::publisher::<ElevationMap>(&node, &names.elevation)?;
@@ -80,6 +105,9 @@ pub fn run_perception(
             source: Box::new(e),
         })? {
             summary.clouds += 1;
+            if let Some(l) = &mut logger {
+                l.points(epoch.elapsed().as_nanos() as u64, &cloud);
+            }
             let pose = SensorPose::new(cloud.sensor_pos, cloud.sensor_quat);
             points.clear();
             points.extend(cloud.valid_points().iter().map(|p| p.map(f64::from)));
@@ -105,10 +133,16 @@ pub fn run_perception(
         out.rows = g.rows as u32;
         out.cols = g.cols as u32;
         services::send(&map_pub, &names.elevation, &*out)?;
+        if let Some(l) = &mut logger {
+            l.map(epoch.elapsed().as_nanos() as u64, &out);
+        }
         summary.published += 1;
         if max_publishes.is_some_and(|m| summary.published >= m) {
             break;
         }
+    }
+    if let Some(l) = logger {
+        summary.log = Some(l.finish()?);
     }
     Ok(summary)
 }

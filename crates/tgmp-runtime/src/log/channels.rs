@@ -137,13 +137,37 @@ pub const GRID: ChannelSpec = ChannelSpec {
     ),
 };
 
+/// `foxglove.PointCloud` (a LiDAR frame: float32 x, y, z in the sensor frame, with its pose).
+pub const POINT_CLOUD: ChannelSpec = ChannelSpec {
+    schema_name: "foxglove.PointCloud",
+    schema: concat!(
+        r#"{"title":"foxglove.PointCloud","type":"object","properties":{"#,
+        r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}},"#,
+        r#""frame_id":{"type":"string"},"#,
+        r#""pose":{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
+        r#""orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}},"#,
+        r#""point_stride":{"type":"integer","minimum":0},"#,
+        r#""fields":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"offset":{"type":"integer","minimum":0},"type":{"type":"integer"}}}},"#,
+        r#""data":{"type":"string","contentEncoding":"base64"}}}"#
+    ),
+};
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn every_schema_is_valid_json() {
-        for spec in [STATE, COMMAND, OPERATOR, STATUS, TICK, EVENT, GRID] {
+        for spec in [
+            STATE,
+            COMMAND,
+            OPERATOR,
+            STATUS,
+            TICK,
+            EVENT,
+            GRID,
+            POINT_CLOUD,
+        ] {
             let v: serde_json::Value = serde_json::from_str(spec.schema)
                 .unwrap_or_else(|e| panic!("{}: {e}", spec.schema_name));
             assert_eq!(v["type"], "object", "{}", spec.schema_name);

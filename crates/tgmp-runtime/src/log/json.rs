@@ -9,7 +9,8 @@ use serde_json::{Map, Value, json};
 
 use crate::controller::PolicyIo;
 use crate::msg::{
-    ElevationMap, GRID_CAPACITY, OperatorCommand, RobotCommand, RobotState, RuntimeStatus,
+    ElevationMap, GRID_CAPACITY, OperatorCommand, PointCloud, RobotCommand, RobotState,
+    RuntimeStatus,
 };
 use crate::state_machine::{Mode, Transition, TransitionReason, fault};
 
@@ -324,6 +325,34 @@ pub fn encode_elevation(m: &ElevationMap) -> Vec<u8> {
         "row_stride": 4 * m.rows,
         "cell_stride": 4,
         "fields": [{"name": "elevation", "offset": 0, "type": FOXGLOVE_FLOAT32}],
+        "data": base64_encode(&bytes),
+    }))
+}
+
+/// `tgmp/perception/points` as a `foxglove.PointCloud`: the valid points as float32 x, y, z in
+/// the sensor frame, placed by the message's sensor pose in the world frame `map`.
+pub fn encode_points(c: &PointCloud) -> Vec<u8> {
+    let points = c.valid_points();
+    let mut bytes = Vec::with_capacity(12 * points.len());
+    for p in points {
+        for v in p {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    let [w, x, y, z] = c.sensor_quat.map(float);
+    to_bytes(&json!({
+        "timestamp": {"sec": c.time_ns / 1_000_000_000, "nsec": c.time_ns % 1_000_000_000},
+        "frame_id": "map",
+        "pose": {
+            "position": {"x": float(c.sensor_pos[0]), "y": float(c.sensor_pos[1]), "z": float(c.sensor_pos[2])},
+            "orientation": {"x": x, "y": y, "z": z, "w": w},
+        },
+        "point_stride": 12,
+        "fields": [
+            {"name": "x", "offset": 0, "type": FOXGLOVE_FLOAT32},
+            {"name": "y", "offset": 4, "type": FOXGLOVE_FLOAT32},
+            {"name": "z", "offset": 8, "type": FOXGLOVE_FLOAT32},
+        ],
         "data": base64_encode(&bytes),
     }))
 }

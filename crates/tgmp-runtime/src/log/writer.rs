@@ -26,10 +26,12 @@ use super::channels::{self, ChannelSpec, EVENTS_TOPIC, RUN_METADATA, TICK_TOPIC}
 use super::json;
 use crate::config::{LogConfig, ServicesConfig};
 use crate::controller::PolicyIo;
-use crate::msg::{ElevationMap, OperatorCommand, RobotCommand, RobotState, RuntimeStatus};
+use crate::msg::{
+    ElevationMap, OperatorCommand, PointCloud, RobotCommand, RobotState, RuntimeStatus,
+};
 use crate::state_machine::Transition;
 
-/// Maps the writer may hold queued at once.
+/// Maps, and separately point clouds, the writer may hold queued at once.
 const MAP_QUEUE: usize = 8;
 
 /// Errors of the logger.
@@ -102,14 +104,66 @@ enum Record {
         recv_ns: u64,
         id: u64,
     },
+    Points {
+        recv_ns: u64,
+        id: u64,
+    },
+}
+
+/// A side queue of large messages (maps, point clouds): the message goes into a bounded queue
+/// of its own, and a small marker with its id into the main queue, which keeps the order.
+#[derive(Debug)]
+struct Bulk<T> {
+    tx: Option<SyncSender<(u64, T)>>,
+    next: u64,
+}
+
+impl<T> Bulk<T> {
+    fn new(capacity: usize) -> (Self, Receiver<(u64, T)>) {
+        let (tx, rx) = sync_channel(capacity);
+        (
+            Self {
+                tx: Some(tx),
+                next: 0,
+            },
+            rx,
+        )
+    }
+
+    /// Queues `value`; returns its id, or None when it was dropped (queue full or closed).
+    fn push(&mut self, value: T, blocking: bool) -> Option<u64> {
+        let tx = self.tx.as_ref()?;
+        let id = self.next;
+        let sent = if blocking {
+            tx.send((id, value)).is_ok()
+        } else {
+            tx.try_send((id, value)).is_ok()
+        };
+        sent.then(|| {
+            self.next += 1;
+            id
+        })
+    }
+}
+
+/// The message with `id` from a side queue. Messages are queued before their marker, so it is
+/// waiting (older ones belong to markers that were dropped on a full main queue).
+fn take<T>(rx: &Receiver<(u64, T)>, id: u64) -> Option<T> {
+    loop {
+        match rx.recv() {
+            Ok((got, value)) if got == id => return Some(value),
+            Ok((got, _)) if got < id => {}
+            Ok(_) | Err(_) => return None,
+        }
+    }
 }
 
 /// The control thread's handle of the logger. Every method returns at once.
 #[derive(Debug)]
 pub struct Logger {
     records: Option<SyncSender<Record>>,
-    maps: Option<SyncSender<(u64, ElevationMap)>>,
-    next_map: u64,
+    maps: Bulk<ElevationMap>,
+    clouds: Bulk<Box<PointCloud>>,
     blocking: bool,
     drops: Arc<AtomicU64>,
     thread: Option<JoinHandle<Result<LogSummary, LogError>>>,
@@ -120,6 +174,7 @@ pub struct Logger {
 struct Topics {
     state: String,
     command: String,
+    points: String,
     elevation: String,
     operator: String,
     status: String,
@@ -186,13 +241,15 @@ impl Logger {
         let topics = Topics {
             state: services.robot_state.clone(),
             command: services.robot_command.clone(),
+            points: services.points.clone(),
             elevation: services.elevation.clone(),
             operator: services.operator.clone(),
             status: services.status.clone(),
         };
         let channels = Channels::add(&mut writer, &topics).map_err(mcap_err)?;
         let (records, records_rx) = sync_channel(config.queue_capacity);
-        let (maps, maps_rx) = sync_channel(MAP_QUEUE);
+        let (maps, maps_rx) = Bulk::new(MAP_QUEUE);
+        let (clouds, clouds_rx) = Bulk::new(MAP_QUEUE);
         let drops = Arc::new(AtomicU64::new(0));
         let thread_drops = Arc::clone(&drops);
         let max_age = Duration::from_secs_f64(config.max_chunk_age_s);
@@ -207,7 +264,7 @@ impl Logger {
                     sequence: 0,
                     messages: 0,
                 };
-                w.run(&records_rx, &maps_rx, max_age)?;
+                w.run(&records_rx, &maps_rx, &clouds_rx, max_age)?;
                 Ok(LogSummary {
                     messages: w.messages,
                     drops: thread_drops.load(Ordering::Relaxed),
@@ -216,8 +273,8 @@ impl Logger {
             .map_err(LogError::Thread)?;
         Ok(Self {
             records: Some(records),
-            maps: Some(maps),
-            next_map: 0,
+            maps,
+            clouds,
             blocking,
             drops,
             thread: Some(thread),
@@ -283,19 +340,25 @@ impl Logger {
 
     /// Logs a received elevation map.
     pub fn map(&mut self, recv_ns: u64, map: &ElevationMap) {
-        let Some(tx) = &self.maps else { return };
-        let id = self.next_map;
-        let sent = if self.blocking {
-            tx.send((id, *map)).is_ok()
-        } else {
-            tx.try_send((id, *map)).is_ok()
-        };
-        if !sent {
-            self.drops.fetch_add(1, Ordering::Relaxed);
-            return;
+        match self.maps.push(*map, self.blocking) {
+            Some(id) => self.push(Record::Map { recv_ns, id }),
+            None => {
+                self.drops.fetch_add(1, Ordering::Relaxed);
+            }
         }
-        self.next_map += 1;
-        self.push(Record::Map { recv_ns, id });
+    }
+
+    /// Logs a received point cloud (as a `foxglove.PointCloud`). It is copied into a box: call
+    /// this from a perception thread, not from the control thread.
+    pub fn points(&mut self, recv_ns: u64, cloud: &PointCloud) {
+        let mut copy = PointCloud::zeroed_box();
+        *copy = *cloud;
+        match self.clouds.push(copy, self.blocking) {
+            Some(id) => self.push(Record::Points { recv_ns, id }),
+            None => {
+                self.drops.fetch_add(1, Ordering::Relaxed);
+            }
+        }
     }
 
     /// Closes the queues, waits for the writer to drain them and finish the file.
@@ -308,7 +371,8 @@ impl Logger {
 
     fn close(&mut self) -> Result<LogSummary, LogError> {
         self.records = None;
-        self.maps = None;
+        self.maps.tx = None;
+        self.clouds.tx = None;
         match self.thread.take() {
             Some(handle) => handle.join().map_err(|_| LogError::Panicked)?,
             None => Ok(LogSummary::default()),
@@ -327,6 +391,7 @@ impl Drop for Logger {
 struct Channels {
     state: u16,
     command: u16,
+    points: u16,
     elevation: u16,
     operator: u16,
     status: u16,
@@ -346,6 +411,7 @@ impl Channels {
         Ok(Self {
             state: add(&topics.state, channels::STATE)?,
             command: add(&topics.command, channels::COMMAND)?,
+            points: add(&topics.points, channels::POINT_CLOUD)?,
             elevation: add(&topics.elevation, channels::GRID)?,
             operator: add(&topics.operator, channels::OPERATOR)?,
             status: add(&topics.status, channels::STATUS)?,
@@ -368,6 +434,7 @@ impl WriterThread {
         &mut self,
         records: &Receiver<Record>,
         maps: &Receiver<(u64, ElevationMap)>,
+        clouds: &Receiver<(u64, Box<PointCloud>)>,
         max_age: Duration,
     ) -> Result<(), LogError> {
         let mut chunk_opened: Option<Instant> = None;
@@ -375,7 +442,7 @@ impl WriterThread {
             let wait = chunk_opened.map_or(max_age, |t| max_age.saturating_sub(t.elapsed()));
             match records.recv_timeout(wait) {
                 Ok(record) => {
-                    self.write(record, maps)?;
+                    self.write(record, maps, clouds)?;
                     chunk_opened.get_or_insert_with(Instant::now);
                 }
                 Err(RecvTimeoutError::Timeout) => {}
@@ -401,6 +468,7 @@ impl WriterThread {
         &mut self,
         record: Record,
         maps: &Receiver<(u64, ElevationMap)>,
+        clouds: &Receiver<(u64, Box<PointCloud>)>,
     ) -> Result<(), LogError> {
         let ch = self.channels;
         let (channel, log_time, publish_time, data) = match record {
@@ -444,21 +512,25 @@ impl WriterThread {
                 json::encode_transition(time_ns, &t),
             ),
             Record::Map { recv_ns, id } => {
-                // Maps are queued before their marker, so the one with this id is waiting
-                // (older ones belong to markers that were dropped on a full queue).
-                let map = loop {
-                    match maps.recv() {
-                        Ok((got, map)) if got == id => break Some(map),
-                        Ok((got, _)) if got < id => {}
-                        Ok(_) | Err(_) => break None,
-                    }
+                let Some(map) = take(maps, id) else {
+                    return Ok(());
                 };
-                let Some(map) = map else { return Ok(()) };
                 (
                     ch.elevation,
                     recv_ns,
                     map.time_ns,
                     json::encode_elevation(&map),
+                )
+            }
+            Record::Points { recv_ns, id } => {
+                let Some(cloud) = take(clouds, id) else {
+                    return Ok(());
+                };
+                (
+                    ch.points,
+                    recv_ns,
+                    cloud.time_ns,
+                    json::encode_points(&cloud),
                 )
             }
         };
