@@ -3,7 +3,6 @@
 //! Everything that can be refused (config, URDF, policy file, contract) is checked before any
 //! service is opened, so a bad setup exits non-zero before a single command is sent.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -16,7 +15,7 @@ use tgmp_runtime::ipc::demo::run_demo;
 use tgmp_runtime::ipc::perception::run_perception;
 use tgmp_runtime::ipc::{RunOptions, run};
 use tgmp_runtime::policy::Policy;
-use tgmp_runtime::replay::{META_CONFIG, META_CONTRACT, META_POLICY, replay};
+use tgmp_runtime::replay::{replay, run_metadata};
 use tgmp_runtime::robot::RobotLimits;
 use tgmp_runtime::state_machine::{Mode, fault};
 
@@ -275,13 +274,7 @@ fn cmd_run(m: &ArgMatches) -> ExitCode {
         config.log.path = log.clone();
     }
     let contract = policy.contract().clone();
-    let mut metadata = BTreeMap::new();
-    metadata.insert(
-        META_CONFIG.to_owned(),
-        toml::to_string(&config).unwrap_or_default(),
-    );
-    metadata.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
-    metadata.insert(META_POLICY.to_owned(), config.policy.display().to_string());
+    let metadata = run_metadata(&config, &policy);
     let mut controller = match Controller::new(&config, &contract, limits, policy) {
         Ok(c) => c,
         Err(e) => return setup_error(&e.to_string()),

@@ -25,6 +25,19 @@ pub const META_CONTRACT: &str = "contract";
 /// Metadata key of the policy file.
 pub const META_POLICY: &str = "policy";
 
+/// The `tgmp.run` metadata of a run: the resolved `config` (TOML), the policy's contract (JSON)
+/// and the policy file (`config.policy`).
+pub fn run_metadata(config: &RuntimeConfig, policy: &Policy) -> BTreeMap<String, String> {
+    let mut meta = BTreeMap::new();
+    meta.insert(
+        META_CONFIG.to_owned(),
+        toml::to_string(config).unwrap_or_default(),
+    );
+    meta.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
+    meta.insert(META_POLICY.to_owned(), config.policy.display().to_string());
+    meta
+}
+
 /// Errors of a replay.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
@@ -172,13 +185,7 @@ pub fn replay_with_config(
     config.policy = policy_path.clone();
     config.log.path = out.to_owned();
 
-    let mut new_meta = BTreeMap::new();
-    new_meta.insert(
-        META_CONFIG.to_owned(),
-        toml::to_string(&config).unwrap_or_default(),
-    );
-    new_meta.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
-    new_meta.insert(META_POLICY.to_owned(), policy_path.display().to_string());
+    let mut new_meta = run_metadata(&config, &policy);
     new_meta.insert("replay_of".to_owned(), log.display().to_string());
     let mut logger = Logger::create_blocking(out, &config.log, &config.services, new_meta)?;
     let mut controller = Controller::new(&config, &contract, limits, policy)?;

@@ -10,7 +10,6 @@
 //! config (the recording's own paths are the recording machine's), which says whether the
 //! bundled policy reproduces the recorded actions bit for bit.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::thread;
 use std::time::{Duration, Instant};
@@ -22,9 +21,7 @@ use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
 use crate::log::json::{self, DecodeError};
 use crate::msg::{ElevationMap, OperatorCommand, RobotState};
 use crate::policy::{Policy, PolicyLoadError};
-use crate::replay::{
-    META_CONFIG, META_CONTRACT, META_POLICY, ReplayError, ReplaySummary, replay_with_config,
-};
+use crate::replay::{META_CONFIG, ReplayError, ReplaySummary, replay_with_config, run_metadata};
 use crate::robot::{RobotError, RobotLimits};
 
 use super::run_loop::{RunError, RunOptions, RunSummary, run};
@@ -142,13 +139,7 @@ pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
     let policy = Policy::load(&config.policy)?;
     let contract = policy.contract().clone();
     contract.check(&limits, &config)?;
-    let mut metadata = BTreeMap::new();
-    metadata.insert(
-        META_CONFIG.to_owned(),
-        toml::to_string(&config).unwrap_or_default(),
-    );
-    metadata.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
-    metadata.insert(META_POLICY.to_owned(), config.policy.display().to_string());
+    let metadata = run_metadata(&config, &policy);
     let policy_path = config.policy.clone();
     let mut controller = Controller::new(&config, &contract, limits, policy)?;
 

@@ -80,12 +80,7 @@ fn boxed(
 /// # Errors
 /// [`ServiceError::Node`].
 pub fn node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
-    let node_name = NodeName::new(name).map_err(|e| ServiceError::Node(boxed(e)))?;
-    NodeBuilder::new()
-        .name(&node_name)
-        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
-        .create::<ipc::Service>()
-        .map_err(|e| ServiceError::Node(boxed(e)))
+    node_with(name, SignalHandlingMode::HandleTerminationRequests)
 }
 
 /// A node that leaves signal handling to its process (for a host such as the Python
@@ -94,10 +89,14 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
 /// # Errors
 /// [`ServiceError::Node`].
 pub fn passive_node(name: &str) -> Result<Node<ipc::Service>, ServiceError> {
+    node_with(name, SignalHandlingMode::Disabled)
+}
+
+fn node_with(name: &str, mode: SignalHandlingMode) -> Result<Node<ipc::Service>, ServiceError> {
     let node_name = NodeName::new(name).map_err(|e| ServiceError::Node(boxed(e)))?;
     NodeBuilder::new()
         .name(&node_name)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .signal_handling_mode(mode)
         .create::<ipc::Service>()
         .map_err(|e| ServiceError::Node(boxed(e)))
 }

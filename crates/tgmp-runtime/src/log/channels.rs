@@ -120,20 +120,38 @@ pub const EVENT: ChannelSpec = ChannelSpec {
     ),
 };
 
+/// The `timestamp`, `frame_id` and `pose` properties shared by the foxglove schemas below.
+macro_rules! stamped_pose {
+    () => {
+        concat!(
+            r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}},"#,
+            r#""frame_id":{"type":"string"},"#,
+            r#""pose":{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
+            r#""orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}},"#,
+        )
+    };
+}
+
+/// The packed-field description and base64 `data` that close the foxglove schemas below.
+macro_rules! fields_and_data {
+    () => {
+        concat!(
+            r#""fields":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"offset":{"type":"integer","minimum":0},"type":{"type":"integer"}}}},"#,
+            r#""data":{"type":"string","contentEncoding":"base64"}}}"#
+        )
+    };
+}
+
 /// `foxglove.Grid` (the fields the elevation map uses).
 pub const GRID: ChannelSpec = ChannelSpec {
     schema_name: "foxglove.Grid",
     schema: concat!(
         r#"{"title":"foxglove.Grid","type":"object","properties":{"#,
-        r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}},"#,
-        r#""frame_id":{"type":"string"},"#,
-        r#""pose":{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
-        r#""orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}},"#,
+        stamped_pose!(),
         r#""column_count":{"type":"integer","minimum":0},"#,
         r#""cell_size":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"}}},"#,
         r#""row_stride":{"type":"integer","minimum":0},"cell_stride":{"type":"integer","minimum":0},"#,
-        r#""fields":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"offset":{"type":"integer","minimum":0},"type":{"type":"integer"}}}},"#,
-        r#""data":{"type":"string","contentEncoding":"base64"}}}"#
+        fields_and_data!()
     ),
 };
 
@@ -142,13 +160,9 @@ pub const POINT_CLOUD: ChannelSpec = ChannelSpec {
     schema_name: "foxglove.PointCloud",
     schema: concat!(
         r#"{"title":"foxglove.PointCloud","type":"object","properties":{"#,
-        r#""timestamp":{"type":"object","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0}}},"#,
-        r#""frame_id":{"type":"string"},"#,
-        r#""pose":{"type":"object","properties":{"position":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"#,
-        r#""orientation":{"type":"object","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}},"#,
+        stamped_pose!(),
         r#""point_stride":{"type":"integer","minimum":0},"#,
-        r#""fields":{"type":"array","items":{"type":"object","properties":{"name":{"type":"string"},"offset":{"type":"integer","minimum":0},"type":{"type":"integer"}}}},"#,
-        r#""data":{"type":"string","contentEncoding":"base64"}}}"#
+        fields_and_data!()
     ),
 };
 
