@@ -77,14 +77,25 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ticks", type=int, default=10_000)
     parser.add_argument("--layers", default="512,256,128")
+    parser.add_argument(
+        "--policy",
+        type=pathlib.Path,
+        help="an exported policy (e.g. assets/sim2sim/policy.onnx) instead of the random MLP; no torch row",
+    )
     args = parser.parse_args()
     layers = [int(w) for w in args.layers.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
-        path = pathlib.Path(tmp) / "policy.onnx"
-        contract = tgmp.Policy.contract_template(kp=80.0, kd=2.0, action_scale=0.25)
-        model = _builder().build_policy(json.dumps(contract), seed=0, hidden=layers)
-        onnx.save(model, path)
-        print(f"policy: MLP 486 -> {' -> '.join(map(str, layers))} -> 26 (tanh), batch 1, {args.ticks} runs")
+        if args.policy is None:
+            path = pathlib.Path(tmp) / "policy.onnx"
+            contract = tgmp.Policy.contract_template(kp=80.0, kd=2.0, action_scale=0.25)
+            model = _builder().build_policy(json.dumps(contract), seed=0, hidden=layers)
+            onnx.save(model, path)
+            widths = " -> ".join(map(str, layers))
+            print(f"policy: MLP 486 -> {widths} -> 26 (tanh), batch 1, {args.ticks} runs")
+        else:
+            path = args.policy.resolve()
+            model = None
+            print(f"policy: {path}, batch 1, {args.ticks} runs")
 
         rng = np.random.default_rng(0)
         proprio = rng.standard_normal((1, 423)).astype(np.float32)
@@ -94,22 +105,21 @@ def main() -> None:
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
         session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
-        torch.set_num_threads(1)
-        net = _torch_mlp(model)
-        x = torch.from_numpy(np.concatenate([proprio, scan], axis=1))
         feeds = {"proprio": proprio, "height_scan": scan}
         np.testing.assert_allclose(policy.run(proprio, scan), session.run(["action"], feeds)[0], atol=1e-5)
-        with torch.no_grad():
-            np.testing.assert_allclose(net(x).numpy(), session.run(["action"], feeds)[0], atol=1e-4)
-
         runs = args.ticks
         tract_ns = _time(lambda: policy.run(proprio, scan), runs)
         ort_ns = _time(lambda: session.run(None, feeds), runs)
-        with torch.no_grad():
-            torch_ns = _time(lambda: net(x), runs)
         print(f"tgmp.Policy.run (tract, via Python) {_stats(tract_ns)}")
         print(f"onnxruntime (1 thread, via Python)  {_stats(ort_ns)}")
-        print(f"torch (1 thread, eager)             {_stats(torch_ns)}")
+        if model is not None:
+            torch.set_num_threads(1)
+            net = _torch_mlp(model)
+            x = torch.from_numpy(np.concatenate([proprio, scan], axis=1))
+            with torch.no_grad():
+                np.testing.assert_allclose(net(x).numpy(), session.run(["action"], feeds)[0], atol=1e-4)
+                torch_ns = _time(lambda: net(x), runs)
+            print(f"torch (1 thread, eager)             {_stats(torch_ns)}")
 
         env = dict(os.environ)
         bench = subprocess.run(
