@@ -3,6 +3,7 @@
 
 mod common;
 
+use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::Duration;
 
@@ -23,27 +24,41 @@ fn walking_config() -> &'static str {
     "[gains]\nauto-walk = true\nstand-duration-s = 0.3\n"
 }
 
-#[test]
-fn commands_arrive_at_the_policy_rate_and_the_log_decodes() {
-    let Some(py) = python() else { return };
-    let dir = TempDir::new("rate");
+/// Whether the JSON array `v[key]` holds the fault `name`.
+fn has_fault(v: &Value, key: &str, name: &str) -> bool {
+    v[key].as_array().unwrap().iter().any(|f| f == name)
+}
+
+/// A test directory with a test policy made with `flags` and a walking config plus `extra`.
+fn walking_setup(py: &Path, test: &str, flags: &[&str], extra: &str) -> (TempDir, PathBuf) {
+    let dir = TempDir::new(test);
     let policy = dir.path("policy.onnx");
-    make_policy(&py, &dir, &contract(), &policy, &[]);
-    let config = write_config(&dir, "rate", &policy, walking_config());
-    let report = dir.path("report.json");
-    let log = dir.path("run.mcap");
-    let publisher = publisher()
-        .arg("--config")
-        .arg(&config)
-        .args(["--duration", "4", "--report"])
-        .arg(&report)
-        .spawn()
-        .unwrap();
+    make_policy(py, &dir, &contract(), &policy, flags);
+    let config = write_config(&dir, test, &policy, &format!("{}{extra}", walking_config()));
+    (dir, config)
+}
+
+/// Runs the runtime for `ticks` ticks, logging to `log`, against a state publisher started
+/// with `publisher_args` (and `--report report` when given); asserts that the runtime exits 0
+/// and waits for the publisher.
+fn run_with_publisher(
+    config: &Path,
+    publisher_args: &[&str],
+    report: Option<&Path>,
+    ticks: u64,
+    log: &Path,
+) {
+    let mut publisher = publisher();
+    publisher.arg("--config").arg(config).args(publisher_args);
+    if let Some(r) = report {
+        publisher.arg("--report").arg(r);
+    }
+    let publisher = publisher.spawn().unwrap();
     let rt = runtime()
-        .args(["run", "--ticks", "120", "--config"])
-        .arg(&config)
+        .args(["run", "--ticks", &ticks.to_string(), "--config"])
+        .arg(config)
         .arg("--log")
-        .arg(&log)
+        .arg(log)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -55,6 +70,15 @@ fn commands_arrive_at_the_policy_rate_and_the_log_decodes() {
         String::from_utf8_lossy(&out.stderr)
     );
     let _ = wait_for(publisher, Duration::from_secs(30));
+}
+
+#[test]
+fn commands_arrive_at_the_policy_rate_and_the_log_decodes() {
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "rate", &[], "");
+    let report = dir.path("report.json");
+    let log = dir.path("run.mcap");
+    run_with_publisher(&config, &["--duration", "4"], Some(&report), 120, &log);
 
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let times: Vec<u64> = r["receive_ns"]
@@ -114,10 +138,7 @@ fn commands_arrive_at_the_policy_rate_and_the_log_decodes() {
 #[test]
 fn a_killed_publisher_damps_within_the_deadline_and_sigint_finishes_the_log() {
     let Some(py) = python() else { return };
-    let dir = TempDir::new("watchdog");
-    let policy = dir.path("policy.onnx");
-    make_policy(&py, &dir, &contract(), &policy, &[]);
-    let config = write_config(&dir, "watchdog", &policy, walking_config());
+    let (dir, config) = walking_setup(&py, "watchdog", &[], "");
     let log = dir.path("run.mcap");
     let rt = runtime()
         .args(["run", "--config"])
@@ -178,60 +199,28 @@ fn a_killed_publisher_damps_within_the_deadline_and_sigint_finishes_the_log() {
         .find(|v| v["to"] == "damping")
         .expect("a transition to damping was logged");
     assert_eq!(damp["reason"], "fault");
-    assert!(
-        damp["fault_names"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|f| f == "state_timeout")
-    );
+    assert!(has_fault(damp, "fault_names", "state_timeout"));
     assert!(log.iter().any(|(t, _, v)| {
-        t.ends_with("runtime/status")
-            && v["seen_fault_names"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|f| f == "state_timeout")
+        t.ends_with("runtime/status") && has_fault(v, "seen_fault_names", "state_timeout")
     }));
 }
 
 #[test]
 fn a_nan_state_damps() {
     let Some(py) = python() else { return };
-    let dir = TempDir::new("nanstate");
-    let policy = dir.path("policy.onnx");
-    make_policy(&py, &dir, &contract(), &policy, &[]);
-    let config = write_config(&dir, "nanstate", &policy, walking_config());
+    let (dir, config) = walking_setup(&py, "nanstate", &[], "");
     let log = dir.path("run.mcap");
-    let publisher = publisher()
-        .arg("--config")
-        .arg(&config)
-        .args(["--duration", "3", "--nan-after", "1.2"])
-        .spawn()
-        .unwrap();
-    let rt = runtime()
-        .args(["run", "--ticks", "100", "--config"])
-        .arg(&config)
-        .arg("--log")
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(
-        rt.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rt.stderr)
+    run_with_publisher(
+        &config,
+        &["--duration", "3", "--nan-after", "1.2"],
+        None,
+        100,
+        &log,
     );
-    let _ = wait_for(publisher, Duration::from_secs(30));
     let log = read_log(&log);
     let last = *transitions(&log).last().unwrap();
     assert_eq!(last["to"], "damping");
-    assert!(
-        last["fault_names"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|f| f == "nonfinite_state")
-    );
+    assert!(has_fault(last, "fault_names", "nonfinite_state"));
     // The NaN state is logged as it arrived (as the string "NaN").
     assert!(
         log.iter()
@@ -242,32 +231,10 @@ fn a_nan_state_damps() {
 #[test]
 fn a_nan_policy_output_damps_and_never_reaches_the_motors() {
     let Some(py) = python() else { return };
-    let dir = TempDir::new("nanpolicy");
-    let policy = dir.path("policy.onnx");
-    make_policy(&py, &dir, &contract(), &policy, &["--nan"]);
-    let config = write_config(&dir, "nanpolicy", &policy, walking_config());
+    let (dir, config) = walking_setup(&py, "nanpolicy", &["--nan"], "");
     let log = dir.path("run.mcap");
     let report = dir.path("report.json");
-    let publisher = publisher()
-        .arg("--config")
-        .arg(&config)
-        .args(["--duration", "3", "--report"])
-        .arg(&report)
-        .spawn()
-        .unwrap();
-    let rt = runtime()
-        .args(["run", "--ticks", "60", "--config"])
-        .arg(&config)
-        .arg("--log")
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(
-        rt.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rt.stderr)
-    );
-    let _ = wait_for(publisher, Duration::from_secs(30));
+    run_with_publisher(&config, &["--duration", "3"], Some(&report), 60, &log);
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert!(
         r["all_finite"].as_bool().unwrap(),
@@ -287,47 +254,18 @@ fn a_nan_policy_output_damps_and_never_reaches_the_motors() {
         ]
     );
     let last = *transitions(&log).last().unwrap();
-    assert!(
-        last["fault_names"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|f| f == "nonfinite_action")
-    );
+    assert!(has_fault(last, "fault_names", "nonfinite_action"));
 }
 
 #[test]
 fn a_stale_map_stands_or_damps_as_configured() {
     let Some(py) = python() else { return };
     for (action, mode) in [("stand", "standing"), ("damp", "damping")] {
-        let dir = TempDir::new(&format!("stale-{action}"));
-        let policy = dir.path("policy.onnx");
-        make_policy(&py, &dir, &contract(), &policy, &[]);
-        let extra = format!(
-            "{}[safety]\nstale-map-action = \"{action}\"\nmap-timeout-s = 0.3\n",
-            walking_config()
-        );
-        let config = write_config(&dir, &format!("stale-{action}"), &policy, &extra);
+        let extra = format!("[safety]\nstale-map-action = \"{action}\"\nmap-timeout-s = 0.3\n");
+        let (dir, config) = walking_setup(&py, &format!("stale-{action}"), &[], &extra);
         let log = dir.path("run.mcap");
-        let publisher = publisher()
-            .arg("--config")
-            .arg(&config)
-            .args(["--duration", "3", "--map-until", "1.2"])
-            .spawn()
-            .unwrap();
-        let rt = runtime()
-            .args(["run", "--ticks", "100", "--config"])
-            .arg(&config)
-            .arg("--log")
-            .arg(&log)
-            .output()
-            .unwrap();
-        assert!(
-            rt.status.success(),
-            "{}",
-            String::from_utf8_lossy(&rt.stderr)
-        );
-        let _ = wait_for(publisher, Duration::from_secs(30));
+        let publisher_args = ["--duration", "3", "--map-until", "1.2"];
+        run_with_publisher(&config, &publisher_args, None, 100, &log);
         let log = read_log(&log);
         let last = *transitions(&log).last().unwrap();
         assert_eq!(
@@ -337,13 +275,7 @@ fn a_stale_map_stands_or_damps_as_configured() {
             ),
             (mode, "map_fault")
         );
-        assert!(
-            last["fault_names"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|f| f == "map_stale")
-        );
+        assert!(has_fault(last, "fault_names", "map_stale"));
     }
 }
 
@@ -421,32 +353,11 @@ fn bad_setups_exit_nonzero_before_anything_is_sent() {
 #[test]
 fn replay_reproduces_the_logged_actions_bit_for_bit() {
     let Some(py) = python() else { return };
-    let dir = TempDir::new("replay");
-    let policy = dir.path("policy.onnx");
-    make_policy(&py, &dir, &contract(), &policy, &["--seed", "4"]);
+    let (dir, config) = walking_setup(&py, "replay", &["--seed", "4"], "");
     let other = dir.path("other.onnx");
     make_policy(&py, &dir, &contract(), &other, &["--seed", "5"]);
-    let config = write_config(&dir, "replay", &policy, walking_config());
     let log = dir.path("run.mcap");
-    let publisher = publisher()
-        .arg("--config")
-        .arg(&config)
-        .args(["--duration", "3"])
-        .spawn()
-        .unwrap();
-    let rt = runtime()
-        .args(["run", "--ticks", "100", "--config"])
-        .arg(&config)
-        .arg("--log")
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(
-        rt.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rt.stderr)
-    );
-    let _ = wait_for(publisher, Duration::from_secs(30));
+    run_with_publisher(&config, &["--duration", "3"], None, 100, &log);
 
     let same = dir.path("same.mcap");
     let out = runtime()
