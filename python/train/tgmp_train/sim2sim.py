@@ -40,7 +40,14 @@ import numpy as np
 import tgmp
 import tyro
 
-from tgmp_train.envs.config import HEAD_JOINTS, POLICY_JOINTS, EnvConfig, RobotConfig, SimConfig
+from tgmp_train.envs.config import (
+    HEAD_JOINTS,
+    POLICY_JOINTS,
+    EnvConfig,
+    RobotConfig,
+    SimConfig,
+    TerminationConfig,
+)
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 
 logger = logging.getLogger("tgmp_train.sim2sim")
@@ -100,7 +107,7 @@ class Sim2SimResult:
     distance: float
     """Base displacement along the start heading, m."""
     fell: bool
-    """The base dropped below half its standing height or tilted past 60 degrees."""
+    """The robot fell by the training environment's rule (``SimRobot.fallen``)."""
     last_mode: str
     """Last runtime mode seen on ``tgmp/runtime/status`` ("" when none arrived)."""
     runtime_exit: int | None = None
@@ -112,11 +119,14 @@ class SimRobot:
 
     Args:
         robot: Robot description and joint dynamics.
+        termination: The training environment's fall thresholds (:meth:`fallen`).
         terrain: The terrain (its first tile's start pose is used).
         physics_hz: Physics rate.
     """
 
-    def __init__(self, robot: RobotConfig, terrain: tgmp.Terrain, physics_hz: float) -> None:
+    def __init__(
+        self, robot: RobotConfig, termination: TerminationConfig, terrain: tgmp.Terrain, physics_hz: float
+    ) -> None:
         sim = SimConfig(timestep=1.0 / physics_hz, decimation=1)
         _, self.model, self.layout = build_scene(robot, sim, terrain.to_mjcf(), friction=1.0)
         # The scene's position actuators are the training PD; here the runtime's command is the
@@ -147,8 +157,8 @@ class SimRobot:
         self.data.qpos[self.root_q : self.root_q + 3] = [sx, sy, z]
         half = 0.5 * self.heading
         self.data.qpos[self.root_q + 3 : self.root_q + 7] = [np.cos(half), 0.0, 0.0, np.sin(half)]
-        self.standing_height = robot.base_height
-        self.ground_z = sz
+        self.terrain = terrain
+        self.termination = termination
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -217,9 +227,12 @@ class SimRobot:
         return np.concatenate([pos, quat])
 
     def fallen(self) -> bool:
-        """Base below half its standing height above the start surface, or tilted past 60 deg."""
-        low = self.base_pos[2] - self.ground_z < 0.5 * self.standing_height
-        return bool(low or self.rotation()[2, 2] < 0.5)
+        """The training environment's fall rule: the base closer than ``min_base_height`` to the
+        terrain below it, or tilted past ``max_tilt``."""
+        height = self.terrain.ray_cast(self.base_pos[None], np.array([[0.0, 0.0, -1.0]]))[0]
+        tilt = np.arccos(np.clip(self.rotation()[2, 2], -1.0, 1.0))
+        t = self.termination
+        return bool(height < t.min_base_height or tilt > t.max_tilt)
 
     def progress(self) -> float:
         """Base displacement from the start along the start heading, m."""
@@ -244,7 +257,7 @@ def simulate(cfg: Sim2SimConfig, link: tgmp.RobotLink) -> Sim2SimResult:
         What happened.
     """
     terrain = make_terrain(cfg.terrain, cfg.seed, cfg.env)
-    robot = SimRobot(cfg.env.robot, terrain, cfg.physics_hz)
+    robot = SimRobot(cfg.env.robot, cfg.env.termination, terrain, cfg.physics_hz)
     lidar = tgmp.Lidar(seed=cfg.seed)
     steps = round(cfg.duration * cfg.physics_hz)
     state_every = max(1, round(cfg.physics_hz / cfg.state_hz))

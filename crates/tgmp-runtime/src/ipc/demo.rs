@@ -85,6 +85,9 @@ pub enum DemoError {
     /// The control loop failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// The robot thread panicked.
+    #[error("the demo's robot thread panicked")]
+    RobotThread,
     /// The replay of the recording failed.
     #[error(transparent)]
     Replay(#[from] ReplayError),
@@ -156,7 +159,7 @@ pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
         verbose: false,
     };
     let run_summary = run(&config, &mut controller, &options, metadata)?;
-    let published = robot.join().unwrap_or(Ok(0))?;
+    let published = robot.join().map_err(|_| DemoError::RobotThread)??;
 
     let replay_out = log.with_extension("replay.mcap");
     let replay_summary =
