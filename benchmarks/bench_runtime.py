@@ -1,11 +1,14 @@
-"""Runtime latency figures: policy inference (tract vs onnxruntime vs torch, batch 1) and the
-per-stage latency of the control tick with its heap allocations (Rust bench ``tick_latency``).
+"""Runtime latency figures: policy inference (the native executor vs tract vs onnxruntime vs
+torch, batch 1) and the per-stage latency of the control tick with its heap allocations (Rust bench
+``tick_latency``).
 
 Usage:
     .venv/bin/python benchmarks/bench_runtime.py [--ticks 10000] [--layers 512,256,128]
+    .venv/bin/python benchmarks/bench_runtime.py --policy assets/sim2sim/policy.onnx
 
 The policy is a random MLP with the contract's interface (``crates/tgmp-runtime/tests/
-make_test_policy.py``), by default 486 -> 512 -> 256 -> 128 -> 26 with tanh. Needs the ``tgmp``
+make_test_policy.py``), by default 486 -> 512 -> 256 -> 128 -> 26 with tanh, or an exported policy
+(``--policy``: torch then runs ``tgmp_train``'s actor with the file's weights). Needs the ``tgmp``
 module (maturin develop) and cargo; the Rust bench builds with ``CARGO_TARGET_DIR`` if set.
 """
 
@@ -72,6 +75,19 @@ def _torch_mlp(model: onnx.ModelProto) -> torch.nn.Module:
     return torch.nn.Sequential(*layers).eval()
 
 
+def _torch_actor(model: onnx.ModelProto) -> torch.nn.Module:
+    """The training code's actor (scan CNN + MLP) with the exported file's weights."""
+    from tgmp_train.modules.actor_critic import Actor
+
+    weights = {
+        t.name.removeprefix("actor."): torch.from_numpy(onnx.numpy_helper.to_array(t).copy())
+        for t in model.graph.initializer
+    }
+    actor = Actor(423, (9, 7), 0, 26, [512, 256, 128])
+    actor.load_state_dict(weights)
+    return actor.eval()
+
+
 def main() -> None:
     """Prints the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -80,7 +96,7 @@ def main() -> None:
     parser.add_argument(
         "--policy",
         type=pathlib.Path,
-        help="an exported policy (e.g. assets/sim2sim/policy.onnx) instead of the random MLP; no torch row",
+        help="an exported policy (e.g. assets/sim2sim/policy.onnx) instead of the random MLP",
     )
     args = parser.parse_args()
     layers = [int(w) for w in args.layers.split(",")]
@@ -94,32 +110,41 @@ def main() -> None:
             print(f"policy: MLP 486 -> {widths} -> 26 (tanh), batch 1, {args.ticks} runs")
         else:
             path = args.policy.resolve()
-            model = None
+            model = onnx.load(str(path))
             print(f"policy: {path}, batch 1, {args.ticks} runs")
 
         rng = np.random.default_rng(0)
         proprio = rng.standard_normal((1, 423)).astype(np.float32)
         scan = rng.standard_normal((1, 63)).astype(np.float32)
         policy = tgmp.Policy.load(str(path))
+        tract = tgmp.Policy.load(str(path), inference="tract")
+        print(f"executor: {policy.executor}")
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = 1
         opts.inter_op_num_threads = 1
         session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         feeds = {"proprio": proprio, "height_scan": scan}
-        np.testing.assert_allclose(policy.run(proprio, scan), session.run(["action"], feeds)[0], atol=1e-5)
+        expected = session.run(["action"], feeds)[0]
+        np.testing.assert_allclose(policy.run(proprio, scan), expected, atol=1e-5)
+        np.testing.assert_allclose(tract.run(proprio, scan), expected, atol=1e-5)
         runs = args.ticks
-        tract_ns = _time(lambda: policy.run(proprio, scan), runs)
+        native_ns = _time(lambda: policy.run(proprio, scan), runs)
+        tract_ns = _time(lambda: tract.run(proprio, scan), runs)
         ort_ns = _time(lambda: session.run(None, feeds), runs)
-        print(f"tgmp.Policy.run (tract, via Python) {_stats(tract_ns)}")
-        print(f"onnxruntime (1 thread, via Python)  {_stats(ort_ns)}")
-        if model is not None:
-            torch.set_num_threads(1)
+        print(f"tgmp.Policy.run (native, via Python) {_stats(native_ns)}")
+        print(f"tgmp.Policy.run (tract, via Python)  {_stats(tract_ns)}")
+        print(f"onnxruntime (1 thread, via Python)   {_stats(ort_ns)}")
+        torch.set_num_threads(1)
+        if args.policy is None:
             net = _torch_mlp(model)
-            x = torch.from_numpy(np.concatenate([proprio, scan], axis=1))
-            with torch.no_grad():
-                np.testing.assert_allclose(net(x).numpy(), session.run(["action"], feeds)[0], atol=1e-4)
-                torch_ns = _time(lambda: net(x), runs)
-            print(f"torch (1 thread, eager)             {_stats(torch_ns)}")
+            x = (torch.from_numpy(np.concatenate([proprio, scan], axis=1)),)
+        else:
+            net = _torch_actor(model)
+            x = (torch.from_numpy(proprio), torch.from_numpy(scan))
+        with torch.no_grad():
+            np.testing.assert_allclose(net(*x).numpy(), expected, atol=1e-4)
+            torch_ns = _time(lambda: net(*x), runs)
+        print(f"torch (1 thread, eager)              {_stats(torch_ns)}")
 
         env = dict(os.environ)
         bench = subprocess.run(

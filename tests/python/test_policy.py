@@ -1,4 +1,4 @@
-"""tgmp.Policy (the runtime's tract inference) against onnxruntime on the same ONNX model."""
+"""tgmp.Policy (the runtime's native executor and tract) against onnxruntime on the same ONNX model."""
 
 from __future__ import annotations
 
@@ -39,9 +39,14 @@ def _write(tmp_path: pathlib.Path, model: onnx.ModelProto, name: str = "policy.o
     return path
 
 
-def test_tract_matches_onnxruntime(tmp_path: pathlib.Path, contract: dict) -> None:
+BUNDLED = ROOT / "assets" / "sim2sim" / "policy.onnx"
+
+
+@pytest.mark.parametrize("inference", ["native", "tract"])
+def test_executors_match_onnxruntime(tmp_path: pathlib.Path, contract: dict, inference: str) -> None:
     path = _write(tmp_path, make.build_policy(json.dumps(contract), seed=3, hidden=128))
-    policy = tgmp.Policy.load(str(path))
+    policy = tgmp.Policy.load(str(path), inference=inference)
+    assert policy.executor.startswith(inference), policy.executor
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)
     proprio = rng.standard_normal((32, 423)).astype(np.float32)
@@ -106,3 +111,39 @@ def test_bad_shapes_are_value_errors(tmp_path: pathlib.Path, contract: dict) -> 
         policy.run(np.zeros((2, 423), np.float32), np.zeros((3, 63), np.float32))
     with pytest.raises(ValueError, match="float32 or float64"):
         policy.run(np.zeros((2, 423), np.int32), np.zeros((2, 63), np.float32))
+
+
+@pytest.mark.parametrize("inference", ["native", "tract"])
+def test_the_trained_cnn_policy_matches_onnxruntime(inference: str) -> None:
+    """The bundled policy as training exports it: scan CNN (two convolutions, ELU, flatten, dense
+    head), the shape arithmetic torch writes around it, and the 512-256-128 ELU MLP."""
+    policy = tgmp.Policy.load(str(BUNDLED), inference=inference)
+    assert policy.executor.startswith(inference), policy.executor
+    session = ort.InferenceSession(str(BUNDLED), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(4)
+    proprio = rng.uniform(-3.0, 3.0, (64, 423)).astype(np.float32)
+    scan = rng.uniform(-1.5, 0.5, (64, 63)).astype(np.float32)
+    expected = session.run(["action"], {"proprio": proprio, "height_scan": scan})[0]
+    np.testing.assert_allclose(policy.run(proprio, scan), expected, rtol=0.0, atol=1e-5)
+
+
+def test_a_graph_the_native_executor_lacks_runs_with_tract(tmp_path: pathlib.Path, contract: dict) -> None:
+    model = make.build_policy(json.dumps(contract), seed=5, hidden=[64, 32])
+    for node in model.graph.node:
+        if node.op_type == "Tanh":
+            node.op_type = "Sigmoid"
+    path = _write(tmp_path, model)
+    policy = tgmp.Policy.load(str(path))
+    assert policy.executor.startswith("tract (native executor not used"), policy.executor
+    assert "Sigmoid" in policy.executor
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(6)
+    proprio = rng.standard_normal((8, 423)).astype(np.float32)
+    scan = rng.standard_normal((8, 63)).astype(np.float32)
+    expected = session.run(["action"], {"proprio": proprio, "height_scan": scan})[0]
+    np.testing.assert_allclose(policy.run(proprio, scan), expected, rtol=0.0, atol=1e-5)
+
+
+def test_an_unknown_executor_is_a_value_error(contract: dict) -> None:
+    with pytest.raises(ValueError, match="native"):
+        tgmp.Policy.load(str(BUNDLED), inference="cuda")

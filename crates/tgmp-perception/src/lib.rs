@@ -39,5 +39,5 @@ pub use error::{FillError, LidarError, MapError, PatchError};
 pub use fill::{FillOptions, FillReport, Filler, fill_nan_min};
 pub use lidar::{Lidar, LidarConfig, MountOrientation, ScanReport, kuavo_radar_mount};
 pub use map::{CloudReport, ElevationMap, ElevationMapConfig, MapGeometry, MapStats};
-pub use patch::{GridView, PatchReport, PatchSampler};
+pub use patch::{Grid, GridView, PatchReport, PatchSampler};
 pub use pose::SensorPose;

@@ -97,6 +97,43 @@ impl<'a> GridView<'a> {
     }
 }
 
+/// An owned height grid that passed [`GridView::new`]'s checks once, so that its views need no
+/// second pass over the cells: the control loop checks a map when it arrives and samples it
+/// every tick.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    heights: Vec<f64>,
+    geometry: MapGeometry,
+}
+
+impl Grid {
+    /// Takes `heights` (row major, `geometry.len()` values) after [`GridView::new`]'s checks.
+    ///
+    /// # Errors
+    /// The check's [`PatchError`], with the buffer handed back for reuse.
+    pub fn new(heights: Vec<f64>, geometry: MapGeometry) -> Result<Self, (PatchError, Vec<f64>)> {
+        match GridView::new(&heights, geometry) {
+            Ok(_) => Ok(Self { heights, geometry }),
+            Err(e) => Err((e, heights)),
+        }
+    }
+
+    /// The grid, borrowed.
+    #[must_use]
+    pub fn view(&self) -> GridView<'_> {
+        GridView {
+            heights: &self.heights,
+            geometry: self.geometry,
+        }
+    }
+
+    /// The height buffer, for reuse.
+    #[must_use]
+    pub fn into_heights(self) -> Vec<f64> {
+        self.heights
+    }
+}
+
 /// What a patch sampling did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct PatchReport {

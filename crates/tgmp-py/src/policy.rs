@@ -1,4 +1,5 @@
-//! `tgmp.Policy`: the runtime's own ONNX inference (tract) from Python.
+//! `tgmp.Policy`: the runtime's own ONNX inference from Python (the native executor checked
+//! against tract at load, or tract).
 //!
 //! The same batch-1 plan as the control loop runs each row of a batch, so Python sees exactly
 //! the numbers the robot would.
@@ -14,7 +15,7 @@ use pyo3::types::PyDict;
 
 use tgmp_core::obs::{NUM_ACTIONS, PROPRIO_DIM, SCAN_LEN};
 use tgmp_runtime::contract::PolicyContract;
-use tgmp_runtime::policy::Policy;
+use tgmp_runtime::policy::{Inference, Policy};
 
 use crate::arrays::FloatArray;
 use crate::errors::PolicyError;
@@ -24,6 +25,7 @@ use crate::errors::PolicyError;
 pub(crate) struct PyPolicy {
     inner: Mutex<Policy>,
     contract_json: String,
+    executor: String,
 }
 
 fn json_to_dict<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyDict>> {
@@ -35,15 +37,36 @@ fn json_to_dict<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyDict>
 
 #[pymethods]
 impl PyPolicy {
-    /// Loads an ONNX policy and checks its `tgmp.contract` metadata and interface.
+    /// Loads an ONNX policy and checks its `tgmp.contract` metadata and interface;
+    /// `inference` is `"native"` (the runtime's default) or `"tract"`.
     #[staticmethod]
-    fn load(path: PathBuf) -> PyResult<Self> {
-        let policy = Policy::load(&path).map_err(|e| PolicyError::new_err(e.to_string()))?;
+    #[pyo3(signature = (path, inference="native"))]
+    fn load(path: PathBuf, inference: &str) -> PyResult<Self> {
+        let inference = match inference {
+            "native" => Inference::Native,
+            "tract" => Inference::Tract,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "inference must be \"native\" or \"tract\", got {other:?}"
+                )));
+            }
+        };
+        let policy =
+            Policy::load_with(&path, inference).map_err(|e| PolicyError::new_err(e.to_string()))?;
         let contract_json = policy.contract_json().to_owned();
+        let executor = policy.executor().to_string();
         Ok(Self {
             inner: Mutex::new(policy),
             contract_json,
+            executor,
         })
+    }
+
+    /// The executor that runs the policy, e.g. `"native (avx512, 1.4e-06 from tract on 8
+    /// probes)"` or `"tract (native executor not used: ...)"`.
+    #[getter]
+    fn executor(&self) -> &str {
+        &self.executor
     }
 
     /// The policy contract as a dict.
@@ -124,7 +147,11 @@ impl PyPolicy {
     }
 
     fn __repr__(&self) -> String {
-        format!("Policy(contract={} bytes)", self.contract_json.len())
+        format!(
+            "Policy(contract={} bytes, executor={})",
+            self.contract_json.len(),
+            self.executor
+        )
     }
 }
 

@@ -5,9 +5,13 @@
 //! ```
 //!
 //! Runs `TICKS` (default 10,000) ticks back to back (far above the real 50 Hz) with a walking
-//! controller fed a changing state and a flat map, and prints p50 / p99 / max per stage:
-//! observation, patch (height scan), inference, safety (checks and clamping), publish (iceoryx2
-//! loan + send of the command), and the whole tick (`Controller::tick` + publish). A counting
+//! controller fed a changing state and a flat map, in three passes (so that each keeps only its
+//! own network in the cache, as the control computer does): the stages one by one, the whole
+//! tick, then tract and the native executor's AVX2 build on the first pass's inputs. Prints
+//! p50 / p99 / max per stage:
+//! observation, patch (height scan), inference (the executor the runtime picks), safety (checks
+//! and clamping), publish (iceoryx2 loan + send of the command), the whole tick
+//! (`Controller::tick` + publish), tract on the same inputs as the baseline, and the AVX2 build. A counting
 //! global allocator reports the heap allocations of each stage per tick. Finally it measures the
 //! one-way iceoryx2 latency of a `RobotState` between two threads (shared memory, busy-polling
 //! subscriber). Prints `skipped` and exits 0 when no policy is given.
@@ -24,7 +28,8 @@ use tgmp_runtime::config::RuntimeConfig;
 use tgmp_runtime::controller::Controller;
 use tgmp_runtime::ipc::services;
 use tgmp_runtime::msg::{ElevationMap, RobotCommand, RobotState};
-use tgmp_runtime::policy::Policy;
+use tgmp_runtime::policy::kernels::Isa;
+use tgmp_runtime::policy::{Inference, Policy};
 use tgmp_runtime::robot::RobotLimits;
 use tgmp_runtime::safety::{self, ClampOptions};
 use tgmp_runtime::state_machine::Mode;
@@ -110,7 +115,13 @@ fn main() {
     contract
         .check(&limits, &config)
         .expect("contract fits the default config");
+    println!("executor: {}", policy.executor());
     let mut stage_policy = Policy::load(std::path::Path::new(policy_path)).expect("policy");
+    let mut tract_policy =
+        Policy::load_with(std::path::Path::new(policy_path), Inference::Tract).expect("policy");
+    let mut avx2_policy =
+        Policy::load_native(std::path::Path::new(policy_path), Isa::Avx2).expect("policy");
+    println!("same network with AVX2 only: {}", avx2_policy.executor());
     let mut controller =
         Controller::new(&config, &contract, limits.clone(), policy).expect("controller");
 
@@ -175,16 +186,24 @@ fn main() {
         "publish",
         "whole tick",
         "map update",
+        "tract (same)",
+        "avx2 (same)",
     ]
     .into_iter()
     .map(|n| (n, Stage::default()))
     .collect();
-    for k in 0..ticks {
-        t += dt_ns;
+    // Pass 1: the stages one by one, keeping each tick's policy inputs and action.
+    let mut inputs = Vec::with_capacity(ticks);
+    let mut actions = Vec::with_capacity(ticks);
+    let wiggle = |state: &mut RobotState, k: usize| {
         let phase = k as f64 * 0.01;
         state.q[3] = DEFAULT_Q0[3] + 0.05 * phase.sin();
         state.gyro = [0.1 * phase.cos(), 0.05, -0.02];
         state.base_pos[0] = 0.2 * phase.sin();
+    };
+    for k in 0..ticks {
+        t += dt_ns;
+        wiggle(&mut state, k);
         stages[0].1.time(|| {
             let gravity = safety::projected_gravity(&state.base_quat);
             for (d, a) in last64.iter_mut().zip(&a_buf) {
@@ -216,6 +235,8 @@ fn main() {
                 .run(&p_buf, &s_buf, &mut a_buf)
                 .expect("inference")
         });
+        inputs.push((p_buf, s_buf));
+        actions.push(a_buf);
         stages[3].1.time(|| {
             let ok = safety::state_is_finite(&state) && safety::tilt(&state.base_quat) < 1.0;
             for i in 0..NUM_ACTIONS {
@@ -230,6 +251,12 @@ fn main() {
         stages[4].1.time(|| {
             services::send(&command_pub, &config.services.robot_command, &cmd).expect("send")
         });
+        while let Ok(Some(_)) = command_sub.receive() {}
+    }
+    // Pass 2: the whole tick as the control loop runs it (one policy in the cache).
+    for k in 0..ticks {
+        t += dt_ns;
+        wiggle(&mut state, k);
         if k % 10 == 0 {
             // A new map every 10 ticks (the perception rate is below the control rate).
             stages[6].1.time(|| controller.on_map(&map, t));
@@ -242,12 +269,43 @@ fn main() {
         });
         while let Ok(Some(_)) = command_sub.receive() {}
     }
+    // Pass 3: the baseline, tract, on pass 1's inputs.
+    let mut max_deviation = 0.0f32;
+    let mut tract_action = [0.0f32; NUM_ACTIONS];
+    for ((p, s), action) in inputs.iter().zip(&actions) {
+        stages[7].1.time(|| {
+            tract_policy
+                .run(p, s, &mut tract_action)
+                .expect("inference")
+        });
+        for (a, b) in action.iter().zip(&tract_action) {
+            max_deviation = max_deviation.max((a - b).abs());
+        }
+    }
+    // Pass 4: the native executor's AVX2 build (what a control computer without AVX-512 runs),
+    // which must give the same bits.
+    let mut avx2_differ = 0usize;
+    let mut avx2_action = [0.0f32; NUM_ACTIONS];
+    for ((p, s), action) in inputs.iter().zip(&actions) {
+        stages[8]
+            .1
+            .time(|| avx2_policy.run(p, s, &mut avx2_action).expect("inference"));
+        if avx2_action
+            .iter()
+            .zip(action)
+            .any(|(a, b)| a.to_bits() != b.to_bits())
+        {
+            avx2_differ += 1;
+        }
+    }
     assert_eq!(
         controller.mode(),
         Mode::Walking,
         "the benchmark left walking"
     );
     println!("tick_latency: {ticks} ticks, policy {policy_path}");
+    println!("largest |inference - tract| over the run: {max_deviation:.2e}");
+    println!("ticks whose AVX2 action differs in any bit: {avx2_differ}");
     for (name, stage) in &mut stages {
         let count = stage.ns.len();
         stage.report(name, count);

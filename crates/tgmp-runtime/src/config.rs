@@ -6,6 +6,7 @@
 //! ```toml
 //! robot-urdf = "assets/robots/kuavo_s45/kuavo_s45.urdf"
 //! policy = "policy.onnx"
+//! inference = "native"          # or "tract"
 //!
 //! [rates]
 //! policy-hz = 50.0
@@ -19,6 +20,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use tgmp_perception::ElevationMapConfig;
+
+use crate::policy::Inference;
 
 /// Errors reading a configuration file.
 #[derive(Debug, thiserror::Error)]
@@ -60,6 +63,9 @@ pub struct RuntimeConfig {
     pub robot_urdf: PathBuf,
     /// The exported ONNX policy (CONTRACTS section 5). Relative to the config file's directory.
     pub policy: PathBuf,
+    /// The policy's executor: `native` (checked against tract at load, tract when it cannot be
+    /// used) or `tract`.
+    pub inference: Inference,
     /// Loop rates.
     pub rates: RatesConfig,
     /// Gains and timing of the non-policy modes.
@@ -81,6 +87,7 @@ impl Default for RuntimeConfig {
         Self {
             robot_urdf: PathBuf::from("assets/robots/kuavo_s45/kuavo_s45.urdf"),
             policy: PathBuf::from("policy.onnx"),
+            inference: Inference::default(),
             rates: RatesConfig::default(),
             gains: GainsConfig::default(),
             safety: SafetyConfig::default(),

@@ -211,6 +211,7 @@ fn cmd_demo(bundle: Option<&PathBuf>, log: Option<&PathBuf>) -> ExitCode {
     let run = &s.run;
     let mode = Mode::from_u32(run.final_mode).map_or("unknown", Mode::name);
     let faults: Vec<_> = fault::names(run.seen_faults).collect();
+    println!("inference: {}", s.executor);
     println!(
         "live loop: {} ticks ({} recorded), {} messages published by the robot thread, {} commands sent",
         run.ticks, s.recorded_ticks, s.published, run.commands
@@ -247,7 +248,7 @@ fn cmd_demo(bundle: Option<&PathBuf>, log: Option<&PathBuf>) -> ExitCode {
 fn load_setup(config_path: &Path) -> Result<(RuntimeConfig, RobotLimits, Policy), String> {
     let config = RuntimeConfig::from_file(config_path).map_err(|e| e.to_string())?;
     let limits = RobotLimits::from_urdf_file(&config.robot_urdf).map_err(|e| e.to_string())?;
-    let policy = Policy::load(&config.policy).map_err(|e| e.to_string())?;
+    let policy = Policy::load_with(&config.policy, config.inference).map_err(|e| e.to_string())?;
     policy.contract().check(&limits, &config).map_err(|e| {
         format!(
             "policy {}: contract does not fit: {e}",
@@ -275,6 +276,7 @@ fn cmd_run(m: &ArgMatches) -> ExitCode {
     }
     let contract = policy.contract().clone();
     let metadata = run_metadata(&config, &policy);
+    println!("tgmp-runtime: inference {}", policy.executor());
     let mut controller = match Controller::new(&config, &contract, limits, policy) {
         Ok(c) => c,
         Err(e) => return setup_error(&e.to_string()),

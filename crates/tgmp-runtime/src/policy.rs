@@ -1,19 +1,30 @@
-//! ONNX policy inference with tract (CONTRACTS section 5).
+//! ONNX policy inference (CONTRACTS section 5).
 //!
 //! [`Policy::load`] reads the model, its `tgmp.contract` metadata and its interface (inputs
-//! `proprio` (B, 423) and `height_scan` (B, 63), output `action` (B, 26)), then fixes the batch
-//! to 1 and optimises the plan once. [`Policy::run`] evaluates one observation; the plan's state
-//! is spawned once at load and reused by every run.
+//! `proprio` (B, 423) and `height_scan` (B, 63), output `action` (B, 26)), and has tract type and
+//! optimise it for batch 1. The graph is then lowered to the [`native`] executor, which runs a
+//! tick without a heap allocation, and the two are compared on probe inputs: the native plan is
+//! used when it agrees with tract (to [`NATIVE_TOLERANCE`]); otherwise, or when the graph holds
+//! an operator the native executor lacks, or when [`Inference::Tract`] is asked for, tract runs
+//! the policy through a state spawned once at load. [`Policy::executor`] says which runs, and
+//! why.
+
+pub mod kernels;
+pub mod native;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
 use tract_onnx::prelude::*;
 use tract_onnx::tract_hir::infer::InferenceModelExt;
 
 use tgmp_core::obs::{NUM_ACTIONS, PROPRIO_DIM, SCAN_LEN};
 
 use crate::contract::{CONTRACT_KEY, ContractError, PolicyContract};
+
+use kernels::Isa;
+use native::NativePlan;
 
 /// Name of the proprioceptive input.
 pub const PROPRIO_INPUT: &str = "proprio";
@@ -83,6 +94,62 @@ pub enum PolicyRunError {
 
 type Plan = Arc<TypedRunnableModel>;
 
+/// Largest accepted difference between the native executor and tract on the load-time probes,
+/// relative to `1 + |tract|`.
+pub const NATIVE_TOLERANCE: f32 = 1e-4;
+/// Number of probe inputs the native executor is compared with tract on at load.
+const PROBES: usize = 8;
+
+/// Which executor a policy should run with (config key `inference`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Inference {
+    /// The native executor when the graph lowers and agrees with tract, tract otherwise.
+    #[default]
+    Native,
+    /// Always tract.
+    Tract,
+}
+
+/// The executor a loaded policy runs with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Executor {
+    /// The native executor.
+    Native {
+        /// Its instruction set.
+        isa: Isa,
+        /// Largest difference from tract on the load-time probes.
+        deviation: f32,
+    },
+    /// tract.
+    Tract {
+        /// Why not the native executor (`None`: tract was asked for).
+        reason: Option<String>,
+    },
+}
+
+impl std::fmt::Display for Executor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Native { isa, deviation } => write!(
+                f,
+                "native ({}, {deviation:.1e} from tract on {PROBES} probes)",
+                isa.name()
+            ),
+            Self::Tract { reason: None } => write!(f, "tract (configured)"),
+            Self::Tract {
+                reason: Some(reason),
+            } => write!(f, "tract (native executor not used: {reason})"),
+        }
+    }
+}
+
+#[derive(Debug)]
+enum Engine {
+    Native(Box<NativePlan>),
+    Tract(Box<TypedSimpleState>),
+}
+
 /// The second dimension of a graph input when the model declares it as a number.
 fn declared_width(input: &tract_onnx::pb::ValueInfoProto) -> Option<i64> {
     use tract_onnx::pb::tensor_shape_proto::dimension::Value;
@@ -101,7 +168,8 @@ fn declared_width(input: &tract_onnx::pb::ValueInfoProto) -> Option<i64> {
 pub struct Policy {
     contract: PolicyContract,
     contract_json: String,
-    state: TypedSimpleState,
+    engine: Engine,
+    executor: Executor,
     proprio_first: bool,
 }
 
@@ -113,18 +181,54 @@ impl Policy {
     /// missing or invalid contract, an interface that differs from CONTRACTS section 5, or a
     /// model tract cannot plan.
     pub fn load(path: &Path) -> Result<Self, PolicyLoadError> {
+        Self::load_with(path, Inference::Native)
+    }
+
+    /// Loads a policy from an ONNX file to run with `inference`.
+    ///
+    /// # Errors
+    /// As [`Policy::load`].
+    pub fn load_with(path: &Path, inference: Inference) -> Result<Self, PolicyLoadError> {
         let bytes = std::fs::read(path).map_err(|source| PolicyLoadError::Read {
             path: path.to_owned(),
             source,
         })?;
-        Self::from_bytes(&bytes, path)
+        Self::from_bytes(&bytes, path, inference)
     }
 
     /// Loads a policy from ONNX bytes; `path` only names the model in errors.
     ///
     /// # Errors
     /// As [`Policy::load`], without the read error.
-    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, PolicyLoadError> {
+    pub fn from_bytes(
+        bytes: &[u8],
+        path: &Path,
+        inference: Inference,
+    ) -> Result<Self, PolicyLoadError> {
+        let isa = (inference == Inference::Native).then(Isa::detect);
+        Self::from_bytes_with(bytes, path, isa)
+    }
+
+    /// Loads a policy for the native executor built for `isa` (tract when `isa` is not
+    /// available here or the graph cannot use it): for benchmarks of one instruction set, such
+    /// as the AVX2 build a control computer without AVX-512 runs.
+    ///
+    /// # Errors
+    /// As [`Policy::load`].
+    pub fn load_native(path: &Path, isa: Isa) -> Result<Self, PolicyLoadError> {
+        let bytes = std::fs::read(path).map_err(|source| PolicyLoadError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_bytes_with(&bytes, path, Some(isa))
+    }
+
+    /// [`Policy::from_bytes`] with the native executor on `isa`, or tract for `None`.
+    fn from_bytes_with(
+        bytes: &[u8],
+        path: &Path,
+        isa: Option<Isa>,
+    ) -> Result<Self, PolicyLoadError> {
         let onnx_err = |e: TractError| PolicyLoadError::Onnx {
             path: path.to_owned(),
             message: format!("{e:#}"),
@@ -216,12 +320,84 @@ impl Policy {
         }
         let plan: Plan = typed.into_runnable().map_err(plan_err)?;
         let state = TypedSimpleState::new(&plan).map_err(plan_err)?;
-        Ok(Self {
+        let mut policy = Self {
             contract,
             contract_json,
-            state,
+            engine: Engine::Tract(Box::new(state)),
+            executor: Executor::Tract { reason: None },
             proprio_first,
-        })
+        };
+        if let Some(isa) = isa {
+            let graph = proto.graph.as_ref();
+            match graph.map(|g| policy.native_for(g, isa)) {
+                Some(Ok((plan, deviation))) => {
+                    policy.executor = Executor::Native {
+                        isa: plan.isa(),
+                        deviation,
+                    };
+                    policy.engine = Engine::Native(Box::new(plan));
+                }
+                Some(Err(reason)) => {
+                    policy.executor = Executor::Tract {
+                        reason: Some(reason),
+                    }
+                }
+                None => {
+                    policy.executor = Executor::Tract {
+                        reason: Some("the model has no graph".into()),
+                    }
+                }
+            }
+        }
+        Ok(policy)
+    }
+
+    /// The native plan of `graph`, checked against tract (the current engine) on the probes,
+    /// with its largest deviation; or why it cannot be used.
+    fn native_for(
+        &mut self,
+        graph: &tract_onnx::pb::GraphProto,
+        isa: Isa,
+    ) -> Result<(NativePlan, f32), String> {
+        if !isa.available() {
+            return Err(format!("this CPU cannot run {}", isa.name()));
+        }
+        if !isa.fast() {
+            return Err("this CPU has no hardware fused multiply-add".into());
+        }
+        let mut plan = NativePlan::lower(
+            graph,
+            &[(PROPRIO_INPUT, PROPRIO_DIM), (HEIGHT_SCAN_INPUT, SCAN_LEN)],
+            (ACTION_OUTPUT, NUM_ACTIONS),
+            isa,
+        )
+        .map_err(|e| e.to_string())?;
+        let mut deviation = 0.0f32;
+        let (mut expected, mut got) = ([0.0; NUM_ACTIONS], [0.0; NUM_ACTIONS]);
+        for k in 0..PROBES {
+            let (proprio, scan) = probe(k);
+            self.run(&proprio, &scan, &mut expected)
+                .map_err(|e| format!("tract failed on probe {k}: {e}"))?;
+            plan.run(&[&proprio, &scan], &mut got);
+            for (j, (&e, &g)) in expected.iter().zip(&got).enumerate() {
+                let d = (e - g).abs();
+                let agree = (e.is_nan() && g.is_nan()) || d <= NATIVE_TOLERANCE * (1.0 + e.abs());
+                if !agree {
+                    return Err(format!(
+                        "probe {k}, action {j}: native {g} against tract {e}"
+                    ));
+                }
+                if d.is_finite() {
+                    deviation = deviation.max(d);
+                }
+            }
+        }
+        Ok((plan, deviation))
+    }
+
+    /// The executor this policy runs with.
+    pub fn executor(&self) -> &Executor {
+        &self.executor
     }
 
     /// The model's contract.
@@ -235,16 +411,24 @@ impl Policy {
     }
 
     /// Evaluates the policy on one observation and writes the raw action (before clipping and
-    /// scaling).
+    /// scaling). The native executor allocates nothing.
     ///
     /// # Errors
-    /// [`PolicyRunError`] when tract fails or the output is not (1, 26) float32.
+    /// [`PolicyRunError`] when tract fails or its output is not (1, 26) float32 (the native
+    /// executor does not fail).
     pub fn run(
         &mut self,
         proprio: &[f32; PROPRIO_DIM],
         height_scan: &[f32; SCAN_LEN],
         action: &mut [f32; NUM_ACTIONS],
     ) -> Result<(), PolicyRunError> {
+        let state = match &mut self.engine {
+            Engine::Native(plan) => {
+                plan.run(&[proprio, height_scan], action);
+                return Ok(());
+            }
+            Engine::Tract(state) => state,
+        };
         let eval = |e: TractError| PolicyRunError::Eval(format!("{e:#}"));
         let p = Tensor::from_shape(&[1, PROPRIO_DIM], proprio).map_err(eval)?;
         let s = Tensor::from_shape(&[1, SCAN_LEN], height_scan).map_err(eval)?;
@@ -253,7 +437,7 @@ impl Policy {
         } else {
             tvec!(s.into(), p.into())
         };
-        let outputs = self.state.run(inputs).map_err(eval)?;
+        let outputs = state.run(inputs).map_err(eval)?;
         let out = &outputs[0];
         let view = out.try_as_plain_ram().map_err(eval)?;
         let values = view
@@ -266,4 +450,22 @@ impl Policy {
         action.copy_from_slice(values);
         Ok(())
     }
+}
+
+/// Probe input `k` for the load-time comparison: zeros first, then deterministic values spread
+/// over the observation's range (`proprio` in [-3, 3], scan heights in [-1.5, 0.5] m).
+fn probe(k: usize) -> ([f32; PROPRIO_DIM], [f32; SCAN_LEN]) {
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64.wrapping_mul(k as u64 + 1);
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let (mut proprio, mut scan) = ([0.0; PROPRIO_DIM], [0.0; SCAN_LEN]);
+    if k > 0 {
+        proprio.iter_mut().for_each(|v| *v = 6.0 * next() - 3.0);
+        scan.iter_mut().for_each(|v| *v = 2.0 * next() - 1.5);
+    }
+    (proprio, scan)
 }

@@ -24,9 +24,11 @@ pub const META_CONFIG: &str = "config";
 pub const META_CONTRACT: &str = "contract";
 /// Metadata key of the policy file.
 pub const META_POLICY: &str = "policy";
+/// Metadata key of the executor that ran the policy (`Executor`'s text).
+pub const META_EXECUTOR: &str = "executor";
 
-/// The `tgmp.run` metadata of a run: the resolved `config` (TOML), the policy's contract (JSON)
-/// and the policy file (`config.policy`).
+/// The `tgmp.run` metadata of a run: the resolved `config` (TOML), the policy's contract (JSON),
+/// the policy file (`config.policy`) and the executor that ran it.
 pub fn run_metadata(config: &RuntimeConfig, policy: &Policy) -> BTreeMap<String, String> {
     let mut meta = BTreeMap::new();
     meta.insert(
@@ -35,6 +37,7 @@ pub fn run_metadata(config: &RuntimeConfig, policy: &Policy) -> BTreeMap<String,
     );
     meta.insert(META_CONTRACT.to_owned(), policy.contract_json().to_owned());
     meta.insert(META_POLICY.to_owned(), config.policy.display().to_string());
+    meta.insert(META_EXECUTOR.to_owned(), policy.executor().to_string());
     meta
 }
 
@@ -179,7 +182,7 @@ pub fn replay_with_config(
         None => PathBuf::from(get(META_POLICY)?),
     };
     let limits = RobotLimits::from_urdf_file(&config.robot_urdf)?;
-    let policy = Policy::load(&policy_path)?;
+    let policy = Policy::load_with(&policy_path, config.inference)?;
     let contract = policy.contract().clone();
     contract.check(&limits, &config)?;
     config.policy = policy_path.clone();

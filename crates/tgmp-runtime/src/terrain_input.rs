@@ -1,16 +1,18 @@
 //! The raw height scan from the latest elevation map.
 //!
-//! When a map arrives it is copied and its unknown cells are filled once with
-//! `tgmp_perception::Filler` (the paper's 5 x 5 minimum fill); every tick
+//! When a map arrives it is copied, its unknown cells are filled once with
+//! `tgmp_perception::Filler` (the paper's 5 x 5 minimum fill) and the result is checked once
+//! (`tgmp_perception::Grid`); every tick
 //! `tgmp_perception::patch::PatchSampler` samples the 9 x 7 pattern of the contract (the
 //! `tgmp_core::scan::HeightScanner` pattern, yaw-aligned at the base) from the filled grid by
 //! bilinear interpolation, giving `surface z - base z` clipped to the contract's range. Points
 //! with no known cell around them are counted; the controller treats any as a map fault.
-//! Buffers are sized once, at construction.
+//! Buffers are sized at construction (the second grid buffer at the first map); a tick and a
+//! map update allocate nothing after that.
 
 use tgmp_core::obs::{SCAN_LEN, SCAN_NX, SCAN_NY};
 use tgmp_core::scan::{HeightScanner, ScanError, ScanPattern};
-use tgmp_perception::patch::{GridView, PatchSampler};
+use tgmp_perception::patch::{Grid, PatchSampler};
 use tgmp_perception::{FillOptions, Filler, MapGeometry};
 
 use crate::contract::HeightScanContract;
@@ -22,8 +24,10 @@ pub struct TerrainInput {
     sampler: PatchSampler,
     filler: Filler,
     source: Vec<f64>,
-    filled: Vec<f64>,
-    geometry: MapGeometry,
+    /// The filled, checked map in use.
+    grid: Option<Grid>,
+    /// The buffer the next map is filled into.
+    spare: Vec<f64>,
     received_ns: Option<u64>,
 }
 
@@ -44,13 +48,8 @@ impl TerrainInput {
             sampler: PatchSampler::new(scanner),
             filler: Filler::new(),
             source: vec![f64::NAN; GRID_CAPACITY],
-            filled: vec![f64::NAN; GRID_CAPACITY],
-            geometry: MapGeometry {
-                rows: 0,
-                cols: 0,
-                resolution: 1.0,
-                origin: [0.0; 2],
-            },
+            grid: None,
+            spare: Vec::with_capacity(GRID_CAPACITY),
             received_ns: None,
         })
     }
@@ -74,38 +73,53 @@ impl TerrainInput {
             *dst = f64::from(h);
         }
         let (rows, cols) = (map.rows as usize, map.cols as usize);
-        let filled = self.filler.fill(
-            &self.source[..n],
-            rows,
-            cols,
-            FillOptions::default(),
-            &mut self.filled[..n],
-        );
-        if filled.is_err() {
+        let mut filled = std::mem::take(&mut self.spare);
+        filled.clear();
+        filled.resize(n, f64::NAN);
+        if self
+            .filler
+            .fill(
+                &self.source[..n],
+                rows,
+                cols,
+                FillOptions::default(),
+                &mut filled,
+            )
+            .is_err()
+        {
+            self.spare = filled;
             return false;
         }
-        self.geometry = MapGeometry {
+        let geometry = MapGeometry {
             rows,
             cols,
             resolution: map.resolution,
             origin: map.origin,
         };
-        self.received_ns = Some(now_ns);
-        true
+        match Grid::new(filled, geometry) {
+            Ok(grid) => {
+                self.spare = match self.grid.replace(grid) {
+                    Some(old) => old.into_heights(),
+                    None => Vec::with_capacity(GRID_CAPACITY),
+                };
+                self.received_ns = Some(now_ns);
+                true
+            }
+            Err((_, buffer)) => {
+                self.spare = buffer;
+                false
+            }
+        }
     }
 
     /// Writes the 63 raw scan values (x index first) for a base at `base_pos` with heading
     /// `yaw`; returns false when there is no map, the pose is not finite, or any point has no
     /// known cell around it.
     pub fn sample(&mut self, base_pos: &[f64; 3], yaw: f64, out: &mut [f64; SCAN_LEN]) -> bool {
-        if self.received_ns.is_none() {
-            return false;
-        }
-        let n = self.geometry.len();
-        let Ok(grid) = GridView::new(&self.filled[..n], self.geometry) else {
+        let Some(grid) = &self.grid else {
             return false;
         };
-        match self.sampler.sample(&grid, *base_pos, yaw, out) {
+        match self.sampler.sample(&grid.view(), *base_pos, yaw, out) {
             Ok(report) => report.unknown == 0,
             Err(_) => false,
         }

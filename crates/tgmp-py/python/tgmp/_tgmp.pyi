@@ -365,11 +365,14 @@ def kuavo_lidar_mount(
 class PolicyError(TgmpError): ...
 
 class Policy:
-    """An exported ONNX policy run with the runtime's tract inference (batch-1 plan per row)."""
+    """An exported ONNX policy run with the runtime's own inference (batch-1 plan per row)."""
 
     @staticmethod
-    def load(path: str) -> Policy:
-        """Loads a policy; raises PolicyError without a valid `tgmp.contract` or interface."""
+    def load(path: str, inference: str = "native") -> Policy:
+        """Loads a policy ("native" executor checked against tract, or "tract"); raises PolicyError without a valid contract."""
+    @property
+    def executor(self) -> str:
+        """The executor that runs the policy and, for tract, why."""
     @property
     def contract(self) -> dict[str, object]:
         """The `tgmp.contract` metadata as a dict."""

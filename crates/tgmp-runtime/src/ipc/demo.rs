@@ -112,6 +112,8 @@ pub struct DemoSummary {
     pub published: u64,
     /// Ticks in the recording.
     pub recorded_ticks: u64,
+    /// The executor that ran the policy (`Executor`'s text).
+    pub executor: String,
     /// The live control loop.
     pub run: RunSummary,
     /// The recording replayed through the pipeline with the bundled policy.
@@ -139,10 +141,11 @@ pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
     );
     config.log.path = log.to_owned();
     let limits = RobotLimits::from_urdf_file(&config.robot_urdf)?;
-    let policy = Policy::load(&config.policy)?;
+    let policy = Policy::load_with(&config.policy, config.inference)?;
     let contract = policy.contract().clone();
     contract.check(&limits, &config)?;
     let metadata = run_metadata(&config, &policy);
+    let executor = policy.executor().to_string();
     let policy_path = config.policy.clone();
     let mut controller = Controller::new(&config, &contract, limits, policy)?;
 
@@ -169,6 +172,7 @@ pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
         log: log.to_owned(),
         published,
         recorded_ticks,
+        executor,
         run: run_summary,
         replay: replay_summary,
     })
