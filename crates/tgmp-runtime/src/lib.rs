@@ -6,7 +6,8 @@
 //! - [`config`]: the TOML configuration (unknown keys are errors);
 //! - [`msg`]: the `#[repr(C)]` payloads of the iceoryx2 services (CONTRACTS section 6);
 //! - [`contract`] and [`policy`]: the exported ONNX policy, its `tgmp.contract` metadata checked
-//!   against the robot and config, and tract inference;
+//!   against the robot and config, and inference (the allocation-free native executor, checked
+//!   against tract at load, or tract);
 //! - [`robot`]: the wire motors and their limits from the URDF;
 //! - [`terrain_input`]: the height scan from the elevation map (tgmp-perception's fill and
 //!   patch sampling); `proprio` comes from `tgmp_core::obs::ObservationBuilder`, as in training;

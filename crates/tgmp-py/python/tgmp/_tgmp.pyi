@@ -369,7 +369,7 @@ class Policy:
 
     @staticmethod
     def load(path: str, inference: str = "native") -> Policy:
-        """Loads a policy ("native" executor checked against tract, or "tract"); raises PolicyError without a valid contract."""
+        """Loads a policy run by `inference` ("native" or "tract"); PolicyError without a valid contract."""
     @property
     def executor(self) -> str:
         """The executor that runs the policy and, for tract, why."""
