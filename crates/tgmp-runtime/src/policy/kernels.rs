@@ -158,23 +158,25 @@ fn panels(nc: usize, ldb: usize) -> impl Iterator<Item = (usize, usize)> {
 /// available on this CPU.
 pub fn product(isa: Isa, p: &Product<'_>, c: &mut [f32]) {
     p.check(c);
-    assert!(
-        isa.available(),
-        "{} is not available on this CPU",
-        isa.name()
-    );
+    // One row: 8 registers of 16 lanes (AVX-512) or 8 lanes (AVX2); several rows: 4 x 2.
     match isa {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed AVX-512F.
-        Isa::Avx512 => unsafe { product_avx512(p, c) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { product_avx2(p, c) },
-        _ => {
-            product_tiles::<{ tile_columns(Isa::Portable, 1) }, 4, { tile_columns(Isa::Portable, 2) }>(
+        Isa::Avx512 => dispatch(isa, || {
+            product_tiles::<{ tile_columns(Isa::Avx512, 1) }, 4, { tile_columns(Isa::Avx512, 2) }>(
                 p, c,
-            )
-        }
+            );
+        }),
+        Isa::Avx2 => dispatch(isa, || {
+            product_tiles::<{ tile_columns(Isa::Avx2, 1) }, 4, { tile_columns(Isa::Avx2, 2) }>(
+                p, c,
+            );
+        }),
+        Isa::Portable => dispatch(isa, || {
+            product_tiles::<
+                { tile_columns(Isa::Portable, 1) },
+                4,
+                { tile_columns(Isa::Portable, 2) },
+            >(p, c);
+        }),
     }
 }
 
@@ -183,20 +185,11 @@ pub fn product(isa: Isa, p: &Product<'_>, c: &mut [f32]) {
 /// # Panics
 /// When `isa` is not available on this CPU.
 pub fn elu(isa: Isa, x: &mut [f32], alpha: f32) {
-    assert!(
-        isa.available(),
-        "{} is not available on this CPU",
-        isa.name()
-    );
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed AVX-512F.
-        Isa::Avx512 => unsafe { elu_avx512(x, alpha) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { elu_avx2(x, alpha) },
-        _ => elu_all(x, alpha),
-    }
+    dispatch(isa, || {
+        for v in x {
+            *v = elu_one(*v, alpha);
+        }
+    });
 }
 
 /// tanh in place.
@@ -204,6 +197,20 @@ pub fn elu(isa: Isa, x: &mut [f32], alpha: f32) {
 /// # Panics
 /// When `isa` is not available on this CPU.
 pub fn tanh(isa: Isa, x: &mut [f32]) {
+    dispatch(isa, || {
+        for v in x {
+            *v = tanh_one(*v);
+        }
+    });
+}
+
+/// Runs `f` built for `isa`: `f`, and everything it inlines, is compiled inside a function with
+/// that instruction set's target features, where the compiler vectorises it.
+///
+/// # Panics
+/// When `isa` is not available on this CPU.
+#[inline(always)]
+fn dispatch(isa: Isa, f: impl FnOnce()) {
     assert!(
         isa.available(),
         "{} is not available on this CPU",
@@ -212,12 +219,24 @@ pub fn tanh(isa: Isa, x: &mut [f32]) {
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `available` confirmed AVX-512F.
-        Isa::Avx512 => unsafe { tanh_avx512(x) },
+        Isa::Avx512 => unsafe { on_avx512(f) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `available` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { tanh_avx2(x) },
-        _ => tanh_all(x),
+        Isa::Avx2 => unsafe { on_avx2(f) },
+        _ => f(),
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn on_avx512(f: impl FnOnce()) {
+    f();
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn on_avx2(f: impl FnOnce()) {
+    f();
 }
 
 /// ReLU in place (NaN stays NaN).
@@ -227,32 +246,6 @@ pub fn relu(x: &mut [f32]) {
             *v = 0.0;
         }
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-fn product_avx512(p: &Product<'_>, c: &mut [f32]) {
-    // One row: 8 registers of 16 lanes; several rows: 4 x 2 registers.
-    product_tiles::<{ tile_columns(Isa::Avx512, 1) }, 4, { tile_columns(Isa::Avx512, 2) }>(p, c);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn product_avx2(p: &Product<'_>, c: &mut [f32]) {
-    // One row: 8 registers of 8 lanes; several rows: 4 x 2 registers.
-    product_tiles::<{ tile_columns(Isa::Avx2, 1) }, 4, { tile_columns(Isa::Avx2, 2) }>(p, c);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-fn elu_avx512(x: &mut [f32], alpha: f32) {
-    elu_all(x, alpha);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn elu_avx2(x: &mut [f32], alpha: f32) {
-    elu_all(x, alpha);
 }
 
 /// The product in tiles: a single row in column blocks of `N1`, several rows in blocks of `MR`
@@ -307,32 +300,6 @@ fn tile<const MR: usize, const NC: usize>(p: &Product<'_>, m0: usize, j0: usize,
     for (m, acc_m) in acc.iter().enumerate() {
         let at = (m0 + m) * p.ldb + j0;
         c[at..at + NC].copy_from_slice(acc_m);
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-fn tanh_avx512(x: &mut [f32]) {
-    tanh_all(x);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn tanh_avx2(x: &mut [f32]) {
-    tanh_all(x);
-}
-
-#[inline(always)]
-fn elu_all(x: &mut [f32], alpha: f32) {
-    for v in x {
-        *v = elu_one(*v, alpha);
-    }
-}
-
-#[inline(always)]
-fn tanh_all(x: &mut [f32]) {
-    for v in x {
-        *v = tanh_one(*v);
     }
 }
 
@@ -416,6 +383,21 @@ mod tests {
             .collect()
     }
 
+    /// Keeps the first instruction set's result and asserts every later one equals it bit for
+    /// bit.
+    fn assert_same_bits(first: &mut Option<Vec<f32>>, isa: Isa, result: Vec<f32>) {
+        match first {
+            None => *first = Some(result),
+            Some(f) => assert!(
+                f.iter()
+                    .zip(&result)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{} differs from the first instruction set",
+                isa.name()
+            ),
+        }
+    }
+
     /// The product against an f64 reference, and every instruction set bit for bit alike, over
     /// the shapes the policy uses (one row, several rows, leftover rows and columns).
     #[test]
@@ -460,14 +442,7 @@ mod tests {
                         );
                     }
                 }
-                match &first {
-                    None => first = Some(c),
-                    Some(f) => assert!(
-                        f.iter().zip(&c).all(|(x, y)| x.to_bits() == y.to_bits()),
-                        "{} differs from the first instruction set",
-                        isa.name()
-                    ),
-                }
+                assert_same_bits(&mut first, isa, c);
             }
         }
     }
@@ -502,14 +477,7 @@ mod tests {
                     );
                 }
                 if alpha == 1.0 {
-                    match &first {
-                        None => first = Some(y),
-                        Some(f) => assert!(
-                            f.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()),
-                            "{} differs",
-                            isa.name()
-                        ),
-                    }
+                    assert_same_bits(&mut first, isa, y);
                 }
             }
             let mut special = [f32::NAN, f32::NEG_INFINITY, f32::INFINITY];
@@ -535,14 +503,7 @@ mod tests {
                     isa.name()
                 );
             }
-            match &first {
-                None => first = Some(y),
-                Some(f) => assert!(
-                    f.iter().zip(&y).all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "{} differs",
-                    isa.name()
-                ),
-            }
+            assert_same_bits(&mut first, isa, y);
             let mut special = [f32::NAN, f32::NEG_INFINITY, f32::INFINITY, -0.0];
             tanh(isa, &mut special);
             assert!(special[0].is_nan());
