@@ -7,8 +7,8 @@ The ONNX graph has inputs ``proprio`` (B, 423) and ``height_scan`` (B, 63) and t
 file whose contract is missing, malformed or different from its robot and configuration.
 
 :func:`verify_export` reloads the file with onnxruntime and, when the ``tgmp`` bindings are
-installed, with the runtime's own tract inference (``tgmp.Policy.load``) and compares both with
-torch on random inputs.
+installed, with the runtime's own inference (``tgmp.Policy.load``: the native executor the robot
+runs, and tract) and compares each with torch on random inputs.
 """
 
 from __future__ import annotations
@@ -333,10 +333,15 @@ class VerifyReport:
 
     onnxruntime: float
     """max |torch - onnxruntime| over the random inputs."""
+    native: float | None
+    """max |torch - tgmp.Policy| with the runtime's default executor (``executor``); None when the
+    ``tgmp`` bindings lack ``Policy``."""
     tract: float | None
-    """max |torch - tgmp.Policy (tract)|, None when the ``tgmp`` bindings lack ``Policy``."""
-    tract_skip_reason: str = ""
-    """Why tract was not compared (empty when it was)."""
+    """max |torch - tgmp.Policy| with ``inference="tract"``; None as for ``native``."""
+    executor: str = ""
+    """What runs the file in the runtime (``tgmp.Policy.executor``)."""
+    runtime_skip_reason: str = ""
+    """Why the runtime's inference was not compared (empty when it was)."""
     batches: list[int] = field(default_factory=list)
     """Batch sizes compared."""
 
@@ -367,31 +372,39 @@ def verify_export(
 
     module = DeployedPolicy(copy.deepcopy(actor_critic).to("cpu")).eval()
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    policy, reason = _tract_policy(path)
+    runtime, reason = _runtime_policies(path)
     generator = torch.Generator().manual_seed(seed)
-    worst_ort, worst_tract = 0.0, 0.0
+    worst = {"onnxruntime": 0.0} | dict.fromkeys(runtime, 0.0)
     for batch in batches:
         proprio = torch.randn(batch, PROPRIO_DIM, generator=generator)
         scan = 0.3 * torch.randn(batch, SCAN_DIM, generator=generator)
         with torch.no_grad():
             expected = module(proprio, scan).numpy()
-        got = session.run(["action"], {"proprio": proprio.numpy(), "height_scan": scan.numpy()})[0]
-        worst_ort = max(worst_ort, float(np.abs(got - expected).max()))
-        if policy is not None:
-            tract_out = np.asarray(policy.run(proprio.numpy(), scan.numpy()))
-            worst_tract = max(worst_tract, float(np.abs(tract_out - expected).max()))
-    if worst_ort > tolerance:
-        raise AssertionError(f"onnxruntime differs from torch by {worst_ort:.3g} > {tolerance:.1g}")
-    if policy is not None and worst_tract > tolerance:
-        raise AssertionError(f"tract (tgmp.Policy) differs from torch by {worst_tract:.3g} > {tolerance:.1g}")
-    return VerifyReport(worst_ort, worst_tract if policy is not None else None, reason, list(batches))
+        feeds = {"proprio": proprio.numpy(), "height_scan": scan.numpy()}
+        outputs = {"onnxruntime": session.run(["action"], feeds)[0]}
+        for name, policy in runtime.items():
+            outputs[name] = np.asarray(policy.run(feeds["proprio"], feeds["height_scan"]))
+        for name, got in outputs.items():
+            worst[name] = max(worst[name], float(np.abs(got - expected).max()))
+    for name, value in worst.items():
+        if value > tolerance:
+            raise AssertionError(f"{name} differs from torch by {value:.3g} > {tolerance:.1g}")
+    return VerifyReport(
+        onnxruntime=worst["onnxruntime"],
+        native=worst.get("native"),
+        tract=worst.get("tract"),
+        executor=runtime["native"].executor if runtime else "",
+        runtime_skip_reason=reason,
+        batches=list(batches),
+    )
 
 
-def _tract_policy(path: Path) -> tuple[Any, str]:
+def _runtime_policies(path: Path) -> tuple[dict[str, Any], str]:
+    """``tgmp.Policy`` with the default and the tract executor, or why there is none."""
     try:
         import tgmp
     except ImportError as err:
-        return None, f"the tgmp bindings are not installed ({err})"
+        return {}, f"the tgmp bindings are not installed ({err})"
     if not hasattr(tgmp, "Policy"):
-        return None, "the installed tgmp bindings have no Policy class"
-    return tgmp.Policy.load(str(path)), ""
+        return {}, "the installed tgmp bindings have no Policy class"
+    return {name: tgmp.Policy.load(str(path), inference=name) for name in ("native", "tract")}, ""

@@ -159,7 +159,8 @@ def test_ours_on_the_kuavo_environment_and_export(artefacts: tuple[Path, Path], 
     PolicyContract.from_dict(contract)  # the environment's contract is one the runtime reads
     path = export_onnx(runner.actor_critic, contract, tmp_path / "policy.onnx")
     report = verify_export(runner.actor_critic, path)
-    assert report.onnxruntime <= 1e-5 and (report.tract is None or report.tract <= 1e-5)
+    assert report.onnxruntime <= 1e-5
+    assert all(r is None or r <= 1e-5 for r in (report.tract, report.native)), report
     ac, state = load_actor_critic(tmp_path / "model_2.pt")
     for a, b in zip(ac.parameters(), runner.actor_critic.parameters(), strict=True):
         assert torch.equal(a, b)

@@ -89,9 +89,10 @@ def test_export_round_trip_matches_torch(actor_critic: ActorCritic, tmp_path: Pa
     assert max(op.version for op in model.opset_import if op.domain in ("", "ai.onnx")) == ONNX_OPSET <= 18
     report = verify_export(actor_critic, path, batches=(1, 3, 16))
     assert report.onnxruntime <= 1e-5
-    if report.tract is None:
-        pytest.skip(f"tract comparison skipped: {report.tract_skip_reason}")
-    assert report.tract <= 1e-5
+    if report.tract is None or report.native is None:
+        pytest.skip(f"runtime comparison skipped: {report.runtime_skip_reason}")
+    assert report.tract <= 1e-5 and report.native <= 1e-5
+    assert report.executor.startswith("native"), report.executor
 
 
 def test_tract_accepts_the_file_and_agrees_with_torch(actor_critic: ActorCritic, tmp_path: Path) -> None:
