@@ -766,6 +766,9 @@ impl Builder {
         if wc != ch {
             return Err(format!("kernel of {wc} channels on an input of {ch}"));
         }
+        if m == 0 || kh == 0 || kw == 0 {
+            return Err(format!("kernel of shape {:?}", w.shape));
+        }
         if let Some(k) = attr(node, "kernel_shape").filter(|a| a.ints != [kh as i64, kw as i64]) {
             return Err(format!("kernel_shape {:?} differs from the kernel", k.ints));
         }
@@ -1108,9 +1111,12 @@ fn tensor_const(t: &TensorProto) -> Lowered<Const> {
         .iter()
         .map(|&d| usize::try_from(d).map_err(|_| format!("dimension {d}")))
         .collect::<Lowered<Vec<_>>>()?;
-    let count: usize = shape.iter().product();
+    let count = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .ok_or_else(|| format!("tensor `{}` of shape {shape:?} is too large", t.name))?;
     let raw = |width: usize| {
-        (t.raw_data.len() == count * width)
+        (count.checked_mul(width) == Some(t.raw_data.len()))
             .then_some(t.raw_data.chunks_exact(width))
             .ok_or_else(|| format!("{} raw bytes for {count} values", t.raw_data.len()))
     };
@@ -1460,6 +1466,26 @@ mod tests {
         let g = graph(vec![node("Relu", &["x"], "y", vec![])], vec![], "y");
         let err = NativePlan::lower(&g, &[("x", 4)], ("y", 5), Isa::detect()).unwrap_err();
         assert!(err.to_string().contains("expected 5"), "{err}");
+        let huge = TensorProto {
+            dims: vec![1 << 40, 1 << 40],
+            ..tensor("k", &[], vec![1.0])
+        };
+        let g = graph(vec![node("Relu", &["x"], "y", vec![])], vec![huge], "y");
+        let err = NativePlan::lower(&g, &[("x", 4)], ("y", 4), Isa::detect()).unwrap_err();
+        assert!(err.why.contains("too large"), "{err}");
+        let g = graph(
+            vec![
+                node("Reshape", &["x", "shape"], "img", vec![]),
+                node("Conv", &["img", "k"], "y", vec![]),
+            ],
+            vec![
+                ints_tensor("shape", &[1, 1, 2, 2]),
+                tensor("k", &[1, 1, 0, 1], vec![]),
+            ],
+            "y",
+        );
+        let err = NativePlan::lower(&g, &[("x", 4)], ("y", 4), Isa::detect()).unwrap_err();
+        assert!(err.why.contains("kernel of shape"), "{err}");
         let g = graph(vec![node("Relu", &["nothing"], "y", vec![])], vec![], "y");
         let err = NativePlan::lower(&g, &[("x", 4)], ("y", 4), Isa::detect()).unwrap_err();
         assert!(err.why.contains("`nothing`"), "{err}");
