@@ -3,7 +3,8 @@
 //! The loop (and the replay tool) feed each received message to [`Controller::on_state`],
 //! [`Controller::on_map`] or [`Controller::on_operator`] with its receive time, then call
 //! [`Controller::tick`] at the policy rate. The controller owns every buffer it needs from
-//! construction on; a tick allocates nothing (beyond what tract does inside inference).
+//! construction on; a tick allocates nothing (with the native executor; tract allocates inside
+//! its own inference).
 //! Given the same calls with the same arguments it produces the same commands bit for bit.
 
 use std::time::Instant;
@@ -40,7 +41,7 @@ pub enum ControllerError {
     Scan(#[from] ScanError),
 }
 
-/// Something that maps policy inputs to an action: the tract [`Policy`], or a stand-in in tests.
+/// Something that maps policy inputs to an action: the [`Policy`], or a stand-in in tests.
 pub trait ActionSource {
     /// Evaluates one observation into `action`.
     ///

@@ -149,4 +149,4 @@ class ExportConfig:
     output: Path
     """Destination ``.onnx`` file."""
     verify: bool = True
-    """Compare the file with torch through onnxruntime and, when installed, tract (``tgmp.Policy``)."""
+    """Compare the file with torch through onnxruntime and, when installed, ``tgmp.Policy``."""
