@@ -9,12 +9,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use crate::config::{ConfigError, RuntimeConfig};
+use crate::config::{ConfigError, RuntimeConfig, ServicesConfig};
 use crate::contract::ContractError;
 use crate::controller::Controller;
 use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
 use crate::log::json::{self, DecodeError};
 use crate::log::{LogError, Logger};
+use crate::msg::{ElevationMap, OperatorCommand, RobotState};
 use crate::policy::{Policy, PolicyLoadError};
 use crate::robot::{RobotError, RobotLimits};
 
@@ -39,6 +40,58 @@ pub fn run_metadata(config: &RuntimeConfig, policy: &Policy) -> BTreeMap<String,
     meta.insert(META_POLICY.to_owned(), config.policy.display().to_string());
     meta.insert(META_EXECUTOR.to_owned(), policy.executor().to_string());
     meta
+}
+
+/// The `tgmp.run` metadata of a log's bytes, None when it has none.
+///
+/// # Errors
+/// The mcap error when the bytes are not a readable MCAP file.
+pub fn read_run_metadata(
+    bytes: &[u8],
+) -> Result<Option<BTreeMap<String, String>>, mcap::McapError> {
+    let mut meta = None;
+    for record in mcap::read::LinearReader::new(bytes)? {
+        if let mcap::records::Record::Metadata(m) = record?
+            && m.name == RUN_METADATA
+        {
+            meta = Some(m.metadata);
+        }
+    }
+    Ok(meta)
+}
+
+/// A robot-side input as logged: what the loop received on one of its subscriptions.
+#[derive(Debug, Clone)]
+pub enum LoggedInput {
+    /// `tgmp/robot/state`.
+    State(Box<RobotState>),
+    /// `tgmp/perception/elevation`.
+    Map(Box<ElevationMap>),
+    /// `tgmp/operator/command`.
+    Operator(OperatorCommand),
+}
+
+impl LoggedInput {
+    /// The input a logged message on `topic` carries under the service names `services`; None
+    /// for any other topic.
+    ///
+    /// # Errors
+    /// The [`DecodeError`] of a message on an input topic that does not decode.
+    pub fn decode(
+        services: &ServicesConfig,
+        topic: &str,
+        data: &[u8],
+    ) -> Option<Result<Self, DecodeError>> {
+        Some(if topic == services.robot_state {
+            json::decode_state(data).map(|s| Self::State(Box::new(s)))
+        } else if topic == services.elevation {
+            json::decode_elevation(data).map(Self::Map)
+        } else if topic == services.operator {
+            json::decode_operator(data).map(Self::Operator)
+        } else {
+            return None;
+        })
+    }
 }
 
 /// Errors of a replay.
@@ -155,14 +208,7 @@ pub fn replay_with_config(
         path: log.to_owned(),
         source,
     };
-    let mut meta = None;
-    for record in mcap::read::LinearReader::new(&bytes).map_err(mcap_err)? {
-        if let mcap::records::Record::Metadata(m) = record.map_err(mcap_err)?
-            && m.name == RUN_METADATA
-        {
-            meta = Some(m.metadata);
-        }
-    }
+    let meta = read_run_metadata(&bytes).map_err(mcap_err)?;
     let meta = meta.ok_or_else(|| ReplayError::Metadata {
         path: log.to_owned(),
         key: META_CONFIG,
@@ -208,18 +254,21 @@ pub fn replay_with_config(
             topic: topic.to_owned(),
             source,
         };
-        if topic == services.robot_state {
-            let state = json::decode_state(&message.data).map_err(decode_err)?;
-            controller.on_state(&state, t);
-            logger.state(t, &state);
-        } else if topic == services.elevation {
-            let map = json::decode_elevation(&message.data).map_err(decode_err)?;
-            controller.on_map(&map, t);
-            logger.map(t, &map);
-        } else if topic == services.operator {
-            let cmd = json::decode_operator(&message.data).map_err(decode_err)?;
-            controller.on_operator(&cmd, t);
-            logger.operator(t, &cmd);
+        if let Some(input) = LoggedInput::decode(services, topic, &message.data) {
+            match input.map_err(decode_err)? {
+                LoggedInput::State(state) => {
+                    controller.on_state(&state, t);
+                    logger.state(t, &state);
+                }
+                LoggedInput::Map(map) => {
+                    controller.on_map(&map, t);
+                    logger.map(t, &map);
+                }
+                LoggedInput::Operator(cmd) => {
+                    controller.on_operator(&cmd, t);
+                    logger.operator(t, &cmd);
+                }
+            }
         } else if topic == TICK_TOPIC {
             let logged = json::decode_tick(&message.data).map_err(decode_err)?;
             let out = controller.tick(logged.time_ns, logged.dt_s);

@@ -18,10 +18,13 @@ use crate::config::{ConfigError, RuntimeConfig, ServicesConfig};
 use crate::contract::ContractError;
 use crate::controller::{Controller, ControllerError};
 use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
-use crate::log::json::{self, DecodeError};
+use crate::log::json::DecodeError;
 use crate::msg::{ElevationMap, OperatorCommand, RobotState};
 use crate::policy::{Policy, PolicyLoadError};
-use crate::replay::{META_CONFIG, ReplayError, ReplaySummary, replay_with_config, run_metadata};
+use crate::replay::{
+    LoggedInput, META_CONFIG, ReplayError, ReplaySummary, read_run_metadata, replay_with_config,
+    run_metadata,
+};
 use crate::robot::{RobotError, RobotLimits};
 
 use super::run_loop::{RunError, RunOptions, RunSummary, run};
@@ -91,14 +94,6 @@ pub enum DemoError {
     /// The replay of the recording failed.
     #[error(transparent)]
     Replay(#[from] ReplayError),
-}
-
-/// One recorded input, at its offset from the first one.
-#[derive(Debug, Clone)]
-enum Input {
-    State(Box<RobotState>),
-    Map(Box<ElevationMap>),
-    Operator(OperatorCommand),
 }
 
 /// What the demo did.
@@ -178,22 +173,22 @@ pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
     })
 }
 
-/// The recorded robot-side inputs with their offsets, and the number of recorded ticks.
-fn read_inputs(path: &Path, bytes: &[u8]) -> Result<(Vec<(Duration, Input)>, u64), DemoError> {
+/// The recorded robot-side inputs with their offsets from the first one, and the number of
+/// recorded ticks.
+fn read_inputs(
+    path: &Path,
+    bytes: &[u8],
+) -> Result<(Vec<(Duration, LoggedInput)>, u64), DemoError> {
     let mcap_err = |source| DemoError::Mcap {
         path: path.to_owned(),
         source,
     };
-    let mut services = None;
-    for record in mcap::read::LinearReader::new(bytes).map_err(mcap_err)? {
-        if let mcap::records::Record::Metadata(m) = record.map_err(mcap_err)?
-            && m.name == RUN_METADATA
-            && let Some(text) = m.metadata.get(META_CONFIG)
-        {
-            services = Some(RuntimeConfig::from_toml_str(text)?.services);
-        }
-    }
-    let names = services.ok_or_else(|| DemoError::Metadata(path.to_owned()))?;
+    let meta = read_run_metadata(bytes).map_err(mcap_err)?;
+    let config = meta.as_ref().and_then(|m| m.get(META_CONFIG));
+    let names = match config {
+        Some(text) => RuntimeConfig::from_toml_str(text)?.services,
+        None => return Err(DemoError::Metadata(path.to_owned())),
+    };
     let mut inputs = Vec::new();
     let mut ticks = 0;
     let mut first = None;
@@ -203,25 +198,17 @@ fn read_inputs(path: &Path, bytes: &[u8]) -> Result<(Vec<(Duration, Input)>, u64
     {
         let message = message.map_err(mcap_err)?;
         let topic = message.channel.topic.as_str();
-        let decode_err = |source| DemoError::Decode {
-            index,
-            topic: topic.to_owned(),
-            source,
-        };
-        let input = if topic == names.robot_state {
-            Input::State(Box::new(
-                json::decode_state(&message.data).map_err(decode_err)?,
-            ))
-        } else if topic == names.elevation {
-            Input::Map(json::decode_elevation(&message.data).map_err(decode_err)?)
-        } else if topic == names.operator {
-            Input::Operator(json::decode_operator(&message.data).map_err(decode_err)?)
-        } else {
+        let Some(input) = LoggedInput::decode(&names, topic, &message.data) else {
             if topic == TICK_TOPIC {
                 ticks += 1;
             }
             continue;
         };
+        let input = input.map_err(|source| DemoError::Decode {
+            index,
+            topic: topic.to_owned(),
+            source,
+        })?;
         let t0 = *first.get_or_insert(message.log_time);
         let offset = Duration::from_nanos(message.log_time.saturating_sub(t0));
         inputs.push((offset, input));
@@ -243,7 +230,7 @@ fn prefixed(names: &ServicesConfig, prefix: &str) -> ServicesConfig {
 }
 
 /// The robot thread: publishes every input at its offset; returns how many it sent.
-fn publish(names: &ServicesConfig, inputs: &[(Duration, Input)]) -> Result<u64, DemoError> {
+fn publish(names: &ServicesConfig, inputs: &[(Duration, LoggedInput)]) -> Result<u64, DemoError> {
     let node = services::passive_node("tgmp-demo-robot")?;
     let state_pub = services::publisher::<RobotState>(&node, &names.robot_state)?;
     let map_pub = services::publisher::<ElevationMap>(&node, &names.elevation)?;
@@ -255,9 +242,9 @@ fn publish(names: &ServicesConfig, inputs: &[(Duration, Input)]) -> Result<u64, 
             thread::sleep(wait);
         }
         match input {
-            Input::State(s) => services::send(&state_pub, &names.robot_state, s.as_ref())?,
-            Input::Map(m) => services::send(&map_pub, &names.elevation, m.as_ref())?,
-            Input::Operator(o) => services::send(&operator_pub, &names.operator, o)?,
+            LoggedInput::State(s) => services::send(&state_pub, &names.robot_state, s.as_ref())?,
+            LoggedInput::Map(m) => services::send(&map_pub, &names.elevation, m.as_ref())?,
+            LoggedInput::Operator(o) => services::send(&operator_pub, &names.operator, o)?,
         }
         sent += 1;
     }
