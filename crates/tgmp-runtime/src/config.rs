@@ -133,7 +133,8 @@ pub struct GainsConfig {
     /// Head pitch held while standing and walking, rad (head yaw is held at 0). The LiDAR sees
     /// the whole 9 x 7 patch around a standing robot only with the head pitched down by at
     /// least about 0.45 rad (at 0 the ground closer than about 0.7 m ahead is never in view);
-    /// within the URDF limit of 0.5236 rad.
+    /// the controller refuses a value outside the URDF's head-pitch limits (0.5236 rad on the
+    /// Kuavo).
     pub head_pitch_rad: f64,
     /// Stand up automatically at the first valid robot state (otherwise wait for `Start`).
     pub auto_stand: bool,
@@ -385,14 +386,12 @@ impl RuntimeConfig {
         non_negative("gains.damping-kd", self.gains.damping_kd)?;
         non_negative("gains.head-kp", self.gains.head_kp)?;
         non_negative("gains.head-kd", self.gains.head_kd)?;
-        // The Kuavo URDF's head-pitch limit is 0.5236 rad = pi / 6.
-        let head_limit = std::f64::consts::FRAC_PI_6;
-        if !(self.gains.head_pitch_rad.is_finite() && self.gains.head_pitch_rad.abs() <= head_limit)
-        {
+        // Its range is the robot's: the controller checks it against the URDF's head limits.
+        if !self.gains.head_pitch_rad.is_finite() {
             return Err(ConfigError::Value {
                 key: "gains.head-pitch-rad",
                 value: self.gains.head_pitch_rad.to_string(),
-                reason: "must be finite and within the head-pitch limit of +-0.5236 rad",
+                reason: "must be finite",
             });
         }
         positive("safety.state-timeout-s", self.safety.state_timeout_s)?;

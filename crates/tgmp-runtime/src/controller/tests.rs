@@ -329,3 +329,28 @@ fn identical_inputs_give_identical_commands() {
         assert_eq!(ca.q_target.map(f64::to_bits), cb.q_target.map(f64::to_bits));
     }
 }
+
+#[test]
+fn a_head_pitch_beyond_the_urdf_limit_is_refused() {
+    let mut cfg = config(false, StaleMapAction::Stand);
+    let limits = kuavo_limits();
+    let pitch = &limits.motors()[NUM_ACTIONS + 1];
+    cfg.gains.head_pitch_rad = pitch.upper + 0.01;
+    let fixed = Fixed {
+        action: [0.0; NUM_ACTIONS],
+        calls: 0,
+    };
+    let err = Controller::new(&cfg, &contract(), limits.clone(), fixed)
+        .err()
+        .expect("refused");
+    assert!(
+        matches!(&err, ControllerError::HeadTarget { joint, .. } if *joint == pitch.name),
+        "{err}"
+    );
+    cfg.gains.head_pitch_rad = pitch.upper;
+    let fixed = Fixed {
+        action: [0.0; NUM_ACTIONS],
+        calls: 0,
+    };
+    assert!(Controller::new(&cfg, &contract(), limits, fixed).is_ok());
+}
