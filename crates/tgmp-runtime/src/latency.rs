@@ -69,7 +69,28 @@ impl Histogram {
     }
 }
 
-/// Stages of a tick, in the order they run.
+/// A stage of a tick, in the order they run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Taking the received messages.
+    Receive,
+    /// Sampling the height scan.
+    Patch,
+    /// Building the observation.
+    Observation,
+    /// The policy network.
+    Inference,
+    /// Fault checks, state machine and command clamps.
+    Safety,
+    /// Sending the command (and status).
+    Publish,
+    /// Handing records to the logger.
+    Log,
+    /// The whole tick.
+    Tick,
+}
+
+/// Names of the stages, in [`Stage`] order.
 pub const STAGES: [&str; 8] = [
     "receive",
     "patch",
@@ -81,18 +102,16 @@ pub const STAGES: [&str; 8] = [
     "tick",
 ];
 
-/// One histogram per entry of [`STAGES`].
+/// One histogram per [`Stage`].
 #[derive(Debug, Clone, Default)]
 pub struct StageLatencies {
     stages: [Histogram; STAGES.len()],
 }
 
 impl StageLatencies {
-    /// Records `ns` for stage `index` of [`STAGES`].
-    pub fn record(&mut self, index: usize, ns: u64) {
-        if let Some(h) = self.stages.get_mut(index) {
-            h.record(ns);
-        }
+    /// Records `ns` for `stage`.
+    pub fn record(&mut self, stage: Stage, ns: u64) {
+        self.stages[stage as usize].record(ns);
     }
 
     /// `(name, histogram)` per stage.

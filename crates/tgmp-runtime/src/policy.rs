@@ -189,11 +189,7 @@ impl Policy {
     /// # Errors
     /// As [`Policy::load`].
     pub fn load_with(path: &Path, inference: Inference) -> Result<Self, PolicyLoadError> {
-        let bytes = std::fs::read(path).map_err(|source| PolicyLoadError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        Self::from_bytes(&bytes, path, inference)
+        Self::from_bytes(&read(path)?, path, inference)
     }
 
     /// Loads a policy from ONNX bytes; `path` only names the model in errors.
@@ -216,11 +212,7 @@ impl Policy {
     /// # Errors
     /// As [`Policy::load`].
     pub fn load_native(path: &Path, isa: Isa) -> Result<Self, PolicyLoadError> {
-        let bytes = std::fs::read(path).map_err(|source| PolicyLoadError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        Self::from_bytes_with(&bytes, path, Some(isa))
+        Self::from_bytes_with(&read(path)?, path, Some(isa))
     }
 
     /// [`Policy::from_bytes`] with the native executor on `isa`, or tract for `None`.
@@ -450,6 +442,14 @@ impl Policy {
         action.copy_from_slice(values);
         Ok(())
     }
+}
+
+/// The bytes of the policy file at `path`.
+fn read(path: &Path) -> Result<Vec<u8>, PolicyLoadError> {
+    std::fs::read(path).map_err(|source| PolicyLoadError::Read {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 /// Probe input `k` for the load-time comparison: zeros first, then deterministic values spread

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use crate::config::RuntimeConfig;
 use crate::controller::{ActionSource, Controller};
-use crate::latency::StageLatencies;
+use crate::latency::{Stage, StageLatencies};
 use crate::log::{LogError, LogSummary, Logger};
 use crate::msg::{ElevationMap, OperatorCommand, RobotCommand, RobotState, RuntimeStatus};
 use crate::state_machine::{Mode, fault};
@@ -52,7 +52,7 @@ pub struct RunSummary {
     pub deadline_misses: u64,
     /// Longest tick, ns.
     pub max_tick_ns: u64,
-    /// Latency per stage of the ticks (see [`crate::latency::STAGES`]).
+    /// Latency per stage of the ticks (see [`crate::latency::Stage`]).
     pub latencies: StageLatencies,
     /// The log, when one was written.
     pub log: Option<LogSummary>,
@@ -136,15 +136,18 @@ pub fn run<P: ActionSource>(
             controller.set_log_drops(l.drops());
         }
         let tick_start = Instant::now();
-        latencies.record(0, tick_start.duration_since(start).as_nanos() as u64);
+        latencies.record(
+            Stage::Receive,
+            tick_start.duration_since(start).as_nanos() as u64,
+        );
         let out = controller.tick(now, dt);
         let stages = out.stages;
-        latencies.record(1, stages.patch_ns);
+        latencies.record(Stage::Patch, stages.patch_ns);
         if out.policy_io.is_some() {
-            latencies.record(2, stages.observation_ns);
-            latencies.record(3, stages.inference_ns);
+            latencies.record(Stage::Observation, stages.observation_ns);
+            latencies.record(Stage::Inference, stages.inference_ns);
         }
-        latencies.record(4, stages.safety_ns);
+        latencies.record(Stage::Safety, stages.safety_ns);
         let publish_start = Instant::now();
         match services::send(&command_pub, &names.robot_command, out.command) {
             Ok(()) => summary.commands += 1,
@@ -156,7 +159,10 @@ pub fn run<P: ActionSource>(
             eprintln!("tgmp-runtime: {e}");
         }
         let log_start = Instant::now();
-        latencies.record(5, log_start.duration_since(publish_start).as_nanos() as u64);
+        latencies.record(
+            Stage::Publish,
+            log_start.duration_since(publish_start).as_nanos() as u64,
+        );
         if let Some(l) = &logger {
             l.tick(now, dt, out.status.tick, out.status.mode, out.policy_io);
             l.command(out.command);
@@ -178,10 +184,10 @@ pub fn run<P: ActionSource>(
                 );
             }
         }
-        latencies.record(6, log_start.elapsed().as_nanos() as u64);
+        latencies.record(Stage::Log, log_start.elapsed().as_nanos() as u64);
         summary.ticks += 1;
         let tick_ns = start.elapsed().as_nanos() as u64;
-        latencies.record(7, tick_ns);
+        latencies.record(Stage::Tick, tick_ns);
         controller.record_timing(tick_ns, missed);
         if options.max_ticks.is_some_and(|m| summary.ticks >= m) {
             break;

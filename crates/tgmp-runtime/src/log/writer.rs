@@ -340,12 +340,8 @@ impl Logger {
 
     /// Logs a received elevation map.
     pub fn map(&mut self, recv_ns: u64, map: &ElevationMap) {
-        match self.maps.push(*map, self.blocking) {
-            Some(id) => self.push(Record::Map { recv_ns, id }),
-            None => {
-                self.drops.fetch_add(1, Ordering::Relaxed);
-            }
-        }
+        let id = self.maps.push(*map, self.blocking);
+        self.push_marker(id.map(|id| Record::Map { recv_ns, id }));
     }
 
     /// Logs a received point cloud (as a `foxglove.PointCloud`). It is copied into a box: call
@@ -353,8 +349,14 @@ impl Logger {
     pub fn points(&mut self, recv_ns: u64, cloud: &PointCloud) {
         let mut copy = PointCloud::zeroed_box();
         *copy = *cloud;
-        match self.clouds.push(copy, self.blocking) {
-            Some(id) => self.push(Record::Points { recv_ns, id }),
+        let id = self.clouds.push(copy, self.blocking);
+        self.push_marker(id.map(|id| Record::Points { recv_ns, id }));
+    }
+
+    /// Queues the marker of a message sent to a side queue, or counts the message as dropped.
+    fn push_marker(&mut self, marker: Option<Record>) {
+        match marker {
+            Some(record) => self.push(record),
             None => {
                 self.drops.fetch_add(1, Ordering::Relaxed);
             }

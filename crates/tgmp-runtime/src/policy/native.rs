@@ -90,7 +90,6 @@ enum Step {
     Conv {
         gather: Vec<u32>,
         w_t: Vec<f32>,
-        channels: usize,
         depth: usize,
         positions: usize,
         ldb: usize,
@@ -272,7 +271,6 @@ impl NativePlan {
                 Step::Conv {
                     gather,
                     w_t,
-                    channels,
                     depth,
                     positions,
                     ldb,
@@ -300,7 +298,6 @@ impl NativePlan {
                             *d = c[q * ldb + o] + b;
                         }
                     }
-                    debug_assert_eq!(dst.len(), channels * positions);
                     activate(isa, *act, dst);
                 }
                 Step::Binary {
@@ -842,7 +839,6 @@ impl Builder {
         let step = Step::Conv {
             gather,
             w_t,
-            channels: m,
             depth,
             positions,
             ldb,
