@@ -46,6 +46,21 @@ fn array<'py>(py: Python<'py>, values: &[f64]) -> Bound<'py, PyArray1<f64>> {
     values.to_vec().into_pyarray(py)
 }
 
+/// The newest sample `sub` holds (older queued ones are dropped), None when it holds none.
+fn latest<T: std::fmt::Debug + Copy + iceoryx2::prelude::ZeroCopySend>(
+    sub: &Subscriber<ipc::Service, T, ()>,
+    name: &str,
+) -> PyResult<Option<T>> {
+    let mut latest = None;
+    while let Some(sample) = sub
+        .receive()
+        .map_err(|e| LinkError::new_err(format!("{name}: {e}")))?
+    {
+        latest = Some(*sample);
+    }
+    Ok(latest)
+}
+
 /// The robot side of the runtime's services (see the module docs).
 #[pyclass(name = "RobotLink", module = "tgmp._tgmp", unsendable)]
 pub(crate) struct PyRobotLink {
@@ -210,15 +225,7 @@ impl PyRobotLink {
     /// `qdot_target`, `kp`, `kd`, `tau_ff` ((28,) each) and `mode` ("passive", "position",
     /// "damping"); None when nothing arrived. A command with an unknown mode raises LinkError.
     fn receive_command<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let mut latest = None;
-        while let Some(sample) = self
-            .command_sub
-            .receive()
-            .map_err(|e| LinkError::new_err(format!("{}: {e}", self.names.robot_command)))?
-        {
-            latest = Some(*sample);
-        }
-        let Some(cmd) = latest else {
+        let Some(cmd) = latest(&self.command_sub, &self.names.robot_command)? else {
             return Ok(None);
         };
         let mode = match MotorMode::from_u32(cmd.mode) {
@@ -248,15 +255,7 @@ impl PyRobotLink {
     /// `active_faults`, `seen_faults`, `transitions`, `deadline_misses`, `clamped_targets`,
     /// `clamped_torques`, `max_tick_ns`), or None.
     fn receive_status<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let mut latest = None;
-        while let Some(sample) = self
-            .status_sub
-            .receive()
-            .map_err(|e| LinkError::new_err(format!("{}: {e}", self.names.status)))?
-        {
-            latest = Some(*sample);
-        }
-        let Some(s) = latest else {
+        let Some(s) = latest(&self.status_sub, &self.names.status)? else {
             return Ok(None);
         };
         let d = PyDict::new(py);
