@@ -269,35 +269,10 @@ fn main() {
         });
         while let Ok(Some(_)) = command_sub.receive() {}
     }
-    // Pass 3: the baseline, tract, on pass 1's inputs.
-    let mut max_deviation = 0.0f32;
-    let mut tract_action = [0.0f32; NUM_ACTIONS];
-    for ((p, s), action) in inputs.iter().zip(&actions) {
-        stages[7].1.time(|| {
-            tract_policy
-                .run(p, s, &mut tract_action)
-                .expect("inference")
-        });
-        for (a, b) in action.iter().zip(&tract_action) {
-            max_deviation = max_deviation.max((a - b).abs());
-        }
-    }
-    // Pass 4: the native executor's AVX2 build (what a control computer without AVX-512 runs),
-    // which must give the same bits.
-    let mut avx2_differ = 0usize;
-    let mut avx2_action = [0.0f32; NUM_ACTIONS];
-    for ((p, s), action) in inputs.iter().zip(&actions) {
-        stages[8]
-            .1
-            .time(|| avx2_policy.run(p, s, &mut avx2_action).expect("inference"));
-        if avx2_action
-            .iter()
-            .zip(action)
-            .any(|(a, b)| a.to_bits() != b.to_bits())
-        {
-            avx2_differ += 1;
-        }
-    }
+    // Pass 3: the baseline, tract, on pass 1's inputs. Pass 4: the native executor's AVX2
+    // build (what a control computer without AVX-512 runs), which must give the same bits.
+    let (max_deviation, _) = rerun(&mut tract_policy, &mut stages[7].1, &inputs, &actions);
+    let (_, avx2_differ) = rerun(&mut avx2_policy, &mut stages[8].1, &inputs, &actions);
     assert_eq!(
         controller.mode(),
         Mode::Walking,
@@ -311,6 +286,31 @@ fn main() {
         stage.report(name, count);
     }
     one_way_latency(&prefix);
+}
+
+/// Times `policy` on recorded `inputs` into `stage`; returns the largest difference from the
+/// recorded `actions` and the number of inputs whose action differs in any bit.
+fn rerun(
+    policy: &mut Policy,
+    stage: &mut Stage,
+    inputs: &[([f32; PROPRIO_DIM], [f32; SCAN_LEN])],
+    actions: &[[f32; NUM_ACTIONS]],
+) -> (f32, usize) {
+    let (mut max_deviation, mut differ) = (0.0f32, 0);
+    let mut action = [0.0f32; NUM_ACTIONS];
+    for ((p, s), recorded) in inputs.iter().zip(actions) {
+        stage.time(|| policy.run(p, s, &mut action).expect("inference"));
+        for (a, b) in action.iter().zip(recorded) {
+            max_deviation = max_deviation.max((a - b).abs());
+        }
+        differ += usize::from(
+            action
+                .iter()
+                .zip(recorded)
+                .any(|(a, b)| a.to_bits() != b.to_bits()),
+        );
+    }
+    (max_deviation, differ)
 }
 
 /// One-way latency of a `RobotState` from a publishing thread to a busy-polling subscriber.
