@@ -43,6 +43,26 @@ def _bundled_config(runtime_config: pathlib.Path, tmp_path: pathlib.Path) -> pat
     return config
 
 
+def _messages(log: pathlib.Path) -> list[tuple[str, str, dict]]:
+    """(schema name, topic, decoded JSON) of every message of an MCAP log (reference reader)."""
+    with open(log, "rb") as f:
+        return [
+            (schema.name if schema is not None else "", channel.topic, json.loads(message.data))
+            for schema, channel, message in make_reader(f).iter_messages()
+        ]
+
+
+def _foxglove_points(message: dict) -> np.ndarray:
+    """The (N, 3) float32 points of a foxglove.PointCloud JSON message."""
+    assert message["point_stride"] == 12
+    assert [(f["name"], f["offset"], f["type"]) for f in message["fields"]] == [
+        ("x", 0, 7),
+        ("y", 4, 7),
+        ("z", 8, 7),
+    ]
+    return np.frombuffer(base64.b64decode(message["data"]), dtype="<f4").reshape(-1, 3)
+
+
 def test_the_runtime_stands_the_simulated_robot_and_logs_it(
     runtime_setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path
 ) -> None:
@@ -69,18 +89,35 @@ def test_the_runtime_stands_the_simulated_robot_and_logs_it(
     assert not result.fell, "the PD from the runtime's commands must hold the robot up"
     assert abs(result.distance) < 0.05
 
+    services = tomllib.loads(config.read_text())["services"]
     topics: dict[str, int] = {}
     maps = []
-    with open(log, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages():
-            topics[channel.topic] = topics.get(channel.topic, 0) + 1
-            if channel.topic.endswith("perception/elevation"):
-                maps.append(json.loads(message.data))
-    services = tomllib.loads(config.read_text())["services"]
+    for _, topic, message in _messages(log):
+        topics[topic] = topics.get(topic, 0) + 1
+        if topic.endswith("perception/elevation"):
+            maps.append(message)
     assert topics[services["robot-state"]] > 1000
     assert topics[services["robot-command"]] > 100
     assert len(maps) > 10, "the perception process published maps from the simulated LiDAR"
     assert maps[-1]["column_count"] == 80
+
+    # The perception process's log holds every cloud it received as a foxglove.PointCloud.
+    clouds = []
+    for schema, topic, message in _messages(perception_log):
+        if topic == services["points"]:
+            assert schema == "foxglove.PointCloud"
+            clouds.append(message)
+    # Frames sent before the perception process subscribed are not received (no history).
+    assert result.clouds - 3 <= len(clouds) <= result.clouds
+    for cloud in clouds:
+        points = _foxglove_points(cloud)
+        # A 0.1 s Mid-360 frame: about 20k beams, less the sky and the dropouts.
+        assert 5_000 < len(points) <= tgmp.POINT_CAPACITY
+        assert np.isfinite(points).all()
+        # In the inverted sensor frame the floor is below the sensor: positive z.
+        assert np.median(points[:, 2]) > 0.5
+        q = cloud["pose"]["orientation"]
+        assert abs(np.linalg.norm([q["w"], q["x"], q["y"], q["z"]]) - 1.0) < 1e-6
 
 
 def test_the_link_rejects_bad_messages(runtime_setup: tuple[pathlib.Path, pathlib.Path]) -> None:
@@ -99,49 +136,3 @@ def test_the_link_rejects_bad_messages(runtime_setup: tuple[pathlib.Path, pathli
     with pytest.raises(ValueError, match="request must be one of"):
         link.send_operator(0, V3, "jump")
     assert link.receive_command() is None
-
-
-def _foxglove_points(message: dict) -> np.ndarray:
-    """The (N, 3) float32 points of a foxglove.PointCloud JSON message."""
-    assert message["point_stride"] == 12
-    assert [(f["name"], f["offset"], f["type"]) for f in message["fields"]] == [
-        ("x", 0, 7),
-        ("y", 4, 7),
-        ("z", 8, 7),
-    ]
-    return np.frombuffer(base64.b64decode(message["data"]), dtype="<f4").reshape(-1, 3)
-
-
-def test_the_perception_log_holds_every_cloud_as_a_foxglove_point_cloud(
-    runtime_setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path
-) -> None:
-    bins, fixture_config = runtime_setup
-    config = _bundled_config(fixture_config, tmp_path)
-    perception_log = tmp_path / "perception.mcap"
-    cfg = Sim2SimConfig(
-        runtime_config=config,
-        runtime=bins / "tgmp-runtime",
-        duration=1.0,
-        start_after=1e9,
-        perception_log=perception_log,
-    )
-    result = run(cfg)
-    services = tomllib.loads(config.read_text())["services"]
-    clouds = []
-    with open(perception_log, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
-            if channel.topic == services["points"]:
-                assert schema is not None and schema.name == "foxglove.PointCloud"
-                clouds.append(json.loads(message.data))
-    # Frames sent before the perception process subscribed are not received (no history).
-    assert result.clouds == 10
-    assert result.clouds - 3 <= len(clouds) <= result.clouds
-    for cloud in clouds:
-        points = _foxglove_points(cloud)
-        # A 0.1 s Mid-360 frame: about 20k beams, less the sky and the dropouts.
-        assert 5_000 < len(points) <= tgmp.POINT_CAPACITY
-        assert np.isfinite(points).all()
-        # In the inverted sensor frame the floor is below the sensor: positive z.
-        assert np.median(points[:, 2]) > 0.5
-        q = cloud["pose"]["orientation"]
-        assert abs(np.linalg.norm([q["w"], q["x"], q["y"], q["z"]]) - 1.0) < 1e-6

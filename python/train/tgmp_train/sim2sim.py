@@ -40,6 +40,7 @@ import numpy as np
 import tgmp
 import tyro
 
+from tgmp_train.envs import terminations
 from tgmp_train.envs.config import (
     HEAD_JOINTS,
     POLICY_JOINTS,
@@ -227,12 +228,11 @@ class SimRobot:
         return np.concatenate([pos, quat])
 
     def fallen(self) -> bool:
-        """The training environment's fall rule: the base closer than ``min_base_height`` to the
-        terrain below it, or tilted past ``max_tilt``."""
-        height = self.terrain.ray_cast(self.base_pos[None], np.array([[0.0, 0.0, -1.0]]))[0]
-        tilt = np.arccos(np.clip(self.rotation()[2, 2], -1.0, 1.0))
-        t = self.termination
-        return bool(height < t.min_base_height or tilt > t.max_tilt)
+        """The training environment's fall rule (:func:`tgmp_train.envs.terminations.fallen`)."""
+        down = np.array([[0.0, 0.0, -1.0]])
+        height = self.terrain.ray_cast(self.base_pos[None], down)
+        projected_gravity = down @ self.rotation()
+        return bool(terminations.fallen(height, projected_gravity, self.termination)[0])
 
     def progress(self) -> float:
         """Base displacement from the start along the start heading, m."""

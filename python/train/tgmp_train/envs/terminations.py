@@ -29,6 +29,22 @@ class Outcome(IntEnum):
     TIMEOUT = 6
 
 
+def fallen(base_height: np.ndarray, projected_gravity: np.ndarray, cfg: TerminationConfig) -> np.ndarray:
+    """The fall rule: the base closer than ``min_base_height`` to the terrain below it, or tilted
+    past ``max_tilt``.
+
+    Args:
+        base_height: Base height above the terrain below it, (N,).
+        projected_gravity: Unit gravity in the base frame, (N, 3).
+        cfg: Thresholds.
+
+    Returns:
+        (N,) bool.
+    """
+    tilt = np.arccos(np.clip(-projected_gravity[:, 2], -1.0, 1.0))
+    return (base_height < cfg.min_base_height) | (tilt > cfg.max_tilt)
+
+
 def termination_flags(s: StepState, cfg: TerminationConfig) -> dict[str, np.ndarray]:
     """Each termination cause as an (N,) bool array, keyed by name.
 
@@ -41,12 +57,11 @@ def termination_flags(s: StepState, cfg: TerminationConfig) -> dict[str, np.ndar
     """
     lower = s.joint_limits[:, 0] - cfg.joint_limit_margin
     upper = s.joint_limits[:, 1] + cfg.joint_limit_margin
-    tilt = np.arccos(np.clip(-s.projected_gravity[:, 2], -1.0, 1.0))
     return {
         "non_foot_contact": s.non_foot_contact & cfg.non_foot_contact,
         "joint_limit": np.any((s.q < lower) | (s.q > upper), axis=1),
         "joint_acc": np.any(np.abs(s.qdd) > cfg.max_joint_acc, axis=1),
-        "fall": (s.base_height < cfg.min_base_height) | (tilt > cfg.max_tilt),
+        "fall": fallen(s.base_height, s.projected_gravity, cfg),
     }
 
 
