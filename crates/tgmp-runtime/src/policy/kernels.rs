@@ -158,25 +158,14 @@ fn panels(nc: usize, ldb: usize) -> impl Iterator<Item = (usize, usize)> {
 /// available on this CPU.
 pub fn product(isa: Isa, p: &Product<'_>, c: &mut [f32]) {
     p.check(c);
-    // One row: 8 registers of 16 lanes (AVX-512) or 8 lanes (AVX2); several rows: 4 x 2.
-    match isa {
-        Isa::Avx512 => dispatch(isa, || {
-            product_tiles::<{ tile_columns(Isa::Avx512, 1) }, 4, { tile_columns(Isa::Avx512, 2) }>(
-                p, c,
-            );
-        }),
-        Isa::Avx2 => dispatch(isa, || {
-            product_tiles::<{ tile_columns(Isa::Avx2, 1) }, 4, { tile_columns(Isa::Avx2, 2) }>(
-                p, c,
-            );
-        }),
-        Isa::Portable => dispatch(isa, || {
-            product_tiles::<
-                { tile_columns(Isa::Portable, 1) },
-                4,
-                { tile_columns(Isa::Portable, 2) },
-            >(p, c);
-        }),
+    match checked(isa) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `checked` confirmed AVX-512F and FMA.
+        Isa::Avx512 => unsafe { avx512::product(p, c) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `checked` confirmed AVX2 and FMA.
+        Isa::Avx2 => unsafe { avx2::product(p, c) },
+        _ => portable::product(p, c),
     }
 }
 
@@ -185,11 +174,15 @@ pub fn product(isa: Isa, p: &Product<'_>, c: &mut [f32]) {
 /// # Panics
 /// When `isa` is not available on this CPU.
 pub fn elu(isa: Isa, x: &mut [f32], alpha: f32) {
-    dispatch(isa, || {
-        for v in x {
-            *v = elu_one(*v, alpha);
-        }
-    });
+    match checked(isa) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `checked` confirmed AVX-512F and FMA.
+        Isa::Avx512 => unsafe { avx512::elu(x, alpha) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `checked` confirmed AVX2 and FMA.
+        Isa::Avx2 => unsafe { avx2::elu(x, alpha) },
+        _ => portable::elu(x, alpha),
+    }
 }
 
 /// tanh in place.
@@ -197,47 +190,72 @@ pub fn elu(isa: Isa, x: &mut [f32], alpha: f32) {
 /// # Panics
 /// When `isa` is not available on this CPU.
 pub fn tanh(isa: Isa, x: &mut [f32]) {
-    dispatch(isa, || {
-        for v in x {
-            *v = tanh_one(*v);
-        }
-    });
+    match checked(isa) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `checked` confirmed AVX-512F and FMA.
+        Isa::Avx512 => unsafe { avx512::tanh(x) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `checked` confirmed AVX2 and FMA.
+        Isa::Avx2 => unsafe { avx2::tanh(x) },
+        _ => portable::tanh(x),
+    }
 }
 
-/// Runs `f` built for `isa`: `f`, and everything it inlines, is compiled inside a function with
-/// that instruction set's target features, where the compiler vectorises it.
+/// `isa`, once it is known to run on this CPU.
 ///
 /// # Panics
-/// When `isa` is not available on this CPU.
-#[inline(always)]
-fn dispatch(isa: Isa, f: impl FnOnce()) {
+/// When it does not.
+fn checked(isa: Isa) -> Isa {
     assert!(
         isa.available(),
         "{} is not available on this CPU",
         isa.name()
     );
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed AVX-512F.
-        Isa::Avx512 => unsafe { on_avx512(f) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `available` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { on_avx2(f) },
-        _ => f(),
-    }
+    isa
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-fn on_avx512(f: impl FnOnce()) {
-    f();
+/// One instruction set's build of the kernels: named functions carrying its target features,
+/// whose bodies are the `#[inline(always)]` generic code below, so the compiler always inlines
+/// that code into them and vectorises it with those features, in every profile. (A closure
+/// handed to a `#[target_feature]` function is not: where it stays out of line, as it did in the
+/// dev build of the Python module, it is compiled without the features and every `mul_add`
+/// becomes a call to the software `fmaf`, 60 times slower.)
+macro_rules! isa_build {
+    ($module:ident, $(#[$feature:meta])? one_row: $n1:expr, rows: $nr:expr) => {
+        mod $module {
+            use super::*;
+
+            $(#[$feature])?
+            pub(super) fn product(p: &Product<'_>, c: &mut [f32]) {
+                product_tiles::<{ $n1 }, 4, { $nr }>(p, c);
+            }
+
+            $(#[$feature])?
+            pub(super) fn elu(x: &mut [f32], alpha: f32) {
+                for v in x {
+                    *v = elu_one(*v, alpha);
+                }
+            }
+
+            $(#[$feature])?
+            pub(super) fn tanh(x: &mut [f32]) {
+                for v in x {
+                    *v = tanh_one(*v);
+                }
+            }
+        }
+    };
 }
 
+// One row: 8 registers of 16 lanes (AVX-512) or 8 lanes (AVX2); several rows: 4 x 2.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn on_avx2(f: impl FnOnce()) {
-    f();
-}
+isa_build!(avx512, #[target_feature(enable = "avx512f,fma")]
+    one_row: tile_columns(Isa::Avx512, 1), rows: tile_columns(Isa::Avx512, 2));
+#[cfg(target_arch = "x86_64")]
+isa_build!(avx2, #[target_feature(enable = "avx2,fma")]
+    one_row: tile_columns(Isa::Avx2, 1), rows: tile_columns(Isa::Avx2, 2));
+isa_build!(portable,
+    one_row: tile_columns(Isa::Portable, 1), rows: tile_columns(Isa::Portable, 2));
 
 /// ReLU in place (NaN stays NaN).
 pub fn relu(x: &mut [f32]) {
