@@ -151,6 +151,24 @@ fn panels(nc: usize, ldb: usize) -> impl Iterator<Item = (usize, usize)> {
     })
 }
 
+/// Calls `kernel(args)` from the build of the kernels for `isa` (see `isa_build`).
+///
+/// # Panics
+/// When `isa` is not available on this CPU.
+macro_rules! on_isa {
+    ($isa:expr, $kernel:ident($($arg:expr),*)) => {
+        match checked($isa) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `checked` confirmed AVX-512F and FMA.
+            Isa::Avx512 => unsafe { avx512::$kernel($($arg),*) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `checked` confirmed AVX2 and FMA.
+            Isa::Avx2 => unsafe { avx2::$kernel($($arg),*) },
+            _ => portable::$kernel($($arg),*),
+        }
+    };
+}
+
 /// `c = a b` (see [`Product`]) with `isa` (which must be [`Isa::available`]).
 ///
 /// # Panics
@@ -158,15 +176,7 @@ fn panels(nc: usize, ldb: usize) -> impl Iterator<Item = (usize, usize)> {
 /// available on this CPU.
 pub fn product(isa: Isa, p: &Product<'_>, c: &mut [f32]) {
     p.check(c);
-    match checked(isa) {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `checked` confirmed AVX-512F and FMA.
-        Isa::Avx512 => unsafe { avx512::product(p, c) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `checked` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { avx2::product(p, c) },
-        _ => portable::product(p, c),
-    }
+    on_isa!(isa, product(p, c));
 }
 
 /// ELU in place: `x` where `x >= 0` (or NaN), `alpha (exp(x) - 1)` below.
@@ -174,15 +184,7 @@ pub fn product(isa: Isa, p: &Product<'_>, c: &mut [f32]) {
 /// # Panics
 /// When `isa` is not available on this CPU.
 pub fn elu(isa: Isa, x: &mut [f32], alpha: f32) {
-    match checked(isa) {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `checked` confirmed AVX-512F and FMA.
-        Isa::Avx512 => unsafe { avx512::elu(x, alpha) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `checked` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { avx2::elu(x, alpha) },
-        _ => portable::elu(x, alpha),
-    }
+    on_isa!(isa, elu(x, alpha));
 }
 
 /// tanh in place.
@@ -190,15 +192,7 @@ pub fn elu(isa: Isa, x: &mut [f32], alpha: f32) {
 /// # Panics
 /// When `isa` is not available on this CPU.
 pub fn tanh(isa: Isa, x: &mut [f32]) {
-    match checked(isa) {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `checked` confirmed AVX-512F and FMA.
-        Isa::Avx512 => unsafe { avx512::tanh(x) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `checked` confirmed AVX2 and FMA.
-        Isa::Avx2 => unsafe { avx2::tanh(x) },
-        _ => portable::tanh(x),
-    }
+    on_isa!(isa, tanh(x));
 }
 
 /// `isa`, once it is known to run on this CPU.
