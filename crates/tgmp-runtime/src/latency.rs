@@ -90,22 +90,38 @@ pub enum Stage {
     Tick,
 }
 
-/// Names of the stages, in [`Stage`] order.
-pub const STAGES: [&str; 8] = [
-    "receive",
-    "patch",
-    "observation",
-    "inference",
-    "safety",
-    "publish",
-    "log",
-    "tick",
-];
+impl Stage {
+    /// Every stage, in the order they run.
+    pub const ALL: [Self; 8] = [
+        Self::Receive,
+        Self::Patch,
+        Self::Observation,
+        Self::Inference,
+        Self::Safety,
+        Self::Publish,
+        Self::Log,
+        Self::Tick,
+    ];
+
+    /// The stage's name in tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Receive => "receive",
+            Self::Patch => "patch",
+            Self::Observation => "observation",
+            Self::Inference => "inference",
+            Self::Safety => "safety",
+            Self::Publish => "publish",
+            Self::Log => "log",
+            Self::Tick => "tick",
+        }
+    }
+}
 
 /// One histogram per [`Stage`].
 #[derive(Debug, Clone, Default)]
 pub struct StageLatencies {
-    stages: [Histogram; STAGES.len()],
+    stages: [Histogram; Stage::ALL.len()],
 }
 
 impl StageLatencies {
@@ -116,7 +132,10 @@ impl StageLatencies {
 
     /// `(name, histogram)` per stage.
     pub fn iter(&self) -> impl Iterator<Item = (&'static str, &Histogram)> {
-        STAGES.iter().copied().zip(self.stages.iter())
+        Stage::ALL
+            .map(Stage::name)
+            .into_iter()
+            .zip(self.stages.iter())
     }
 
     /// A table of p50 / p99 / max per stage in microseconds, one line per stage that recorded
@@ -171,5 +190,29 @@ mod tests {
         assert_eq!(h.quantile_ns(1.0), RANGE_NS * 3);
         assert_eq!(h.quantile_ns(0.5), BUCKET_NS);
         assert_eq!(Histogram::default().quantile_ns(0.5), 0);
+    }
+
+    #[test]
+    fn each_stage_records_under_its_own_name() {
+        let mut latencies = StageLatencies::default();
+        for (i, stage) in Stage::ALL.into_iter().enumerate() {
+            for _ in 0..=i {
+                latencies.record(stage, 1_000);
+            }
+        }
+        let counts: Vec<(&str, u64)> = latencies.iter().map(|(n, h)| (n, h.count())).collect();
+        assert_eq!(
+            counts,
+            [
+                ("receive", 1),
+                ("patch", 2),
+                ("observation", 3),
+                ("inference", 4),
+                ("safety", 5),
+                ("publish", 6),
+                ("log", 7),
+                ("tick", 8),
+            ]
+        );
     }
 }

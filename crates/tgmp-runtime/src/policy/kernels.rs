@@ -213,7 +213,7 @@ fn checked(isa: Isa) -> Isa {
 /// that code into them and vectorises it with those features, in every profile. (A closure
 /// handed to a `#[target_feature]` function is not: where it stays out of line, as it did in the
 /// dev build of the Python module, it is compiled without the features and every `mul_add`
-/// becomes a call to the software `fmaf`, 60 times slower.)
+/// becomes a call to the software `fmaf`: `tgmp.Policy.run` took 1.66 ms instead of 48 us.)
 macro_rules! isa_build {
     ($module:ident, $(#[$feature:meta])? one_row: $n1:expr, rows: $nr:expr) => {
         mod $module {
