@@ -92,6 +92,13 @@ pub const DEFAULT_Q0: [f64; 26] = [
 /// kinematics of the shipped URDF in `tests/robot_kuavo.rs`.
 pub const DEFAULT_BASE_HEIGHT: f64 = 0.853332;
 
+/// Head pitch the runtime holds while standing and walking, radians (head yaw is held at 0),
+/// and the pitch the training environment holds the simulated head at, so that the LiDAR and
+/// the body's mass distribution are the same in training and on the robot. The inverted head
+/// LiDAR sees the whole 9 x 7 patch around a standing robot only with the head pitched down by
+/// at least about 0.45 rad (at 0 the ground closer than about 0.7 m ahead is never in view).
+pub const DEFAULT_HEAD_PITCH: f64 = 0.45;
+
 #[cfg(test)]
 mod tests {
     use super::*;

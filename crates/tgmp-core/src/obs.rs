@@ -69,6 +69,64 @@ pub const NUM_END_EFFECTORS: usize = 4;
 /// The expert state `s_t = [q, qdot, p_ee]`.
 pub const EXPERT_STATE_DIM: usize = 2 * NUM_ACTIONS + 3 * NUM_END_EFFECTORS;
 
+/// One term of the critic's privileged observations (the paper's table "Observation Terms").
+///
+/// The training environment writes each term in SI units (`unit`), multiplies it by `scale` so
+/// that physically plausible values are of order 1, and clips the result to
+/// `[-PRIVILEGED_CLIP, PRIVILEGED_CLIP]`: only non-physical values (an infinite foot height above
+/// a bottomless gap, a solver blow-up) reach the clip, never a standing robot's contact forces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PrivilegedTerm {
+    /// Name of the term.
+    pub name: &'static str,
+    /// Number of values.
+    pub size: usize,
+    /// Factor from SI units to the scaled value.
+    pub scale: f64,
+    /// SI unit of the raw values.
+    pub unit: &'static str,
+}
+
+const fn term(name: &'static str, size: usize, scale: f64, unit: &'static str) -> PrivilegedTerm {
+    PrivilegedTerm {
+        name,
+        size,
+        scale,
+        unit,
+    }
+}
+
+/// The privileged terms in the order the critic reads them.
+pub const PRIVILEGED_TERMS: [PrivilegedTerm; 13] = [
+    term("base_lin_vel", 3, 1.0, "m/s, base frame"),
+    term("joint_torque", NUM_ACTIONS, 0.02, "N m"),
+    term("joint_acc", NUM_ACTIONS, 0.005, "rad/s^2"),
+    term("feet_vel", 6, 1.0, "m/s, world frame"),
+    term("contact_force", 6, 0.005, "N, world frame"),
+    term("added_mass", 1, 0.2, "kg"),
+    term("friction", 1, 1.0, "1"),
+    term("com_offset", 3, 10.0, "m"),
+    term("action_delay", 1, 100.0, "s"),
+    term("push_force", 3, 0.01, "N, world frame"),
+    term("push_torque", 3, 0.05, "N m, world frame"),
+    term("feet_height", 2, 1.0, "m"),
+    term("feet_air_time", 2, 1.0, "s"),
+];
+
+/// The privileged observations: the sum of the terms' sizes.
+pub const PRIVILEGED_DIM: usize = {
+    let mut total = 0;
+    let mut i = 0;
+    while i < PRIVILEGED_TERMS.len() {
+        total += PRIVILEGED_TERMS[i].size;
+        i += 1;
+    }
+    total
+};
+
+/// Symmetric clip of every scaled privileged value.
+pub const PRIVILEGED_CLIP: f64 = 100.0;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,6 +136,7 @@ mod tests {
         assert_eq!(ACTOR_FRAME_DIM, 84);
         assert_eq!(HISTORY_DIM, 420);
         assert_eq!(PROPRIO_DIM, 423);
+        assert_eq!(PRIVILEGED_DIM, 83);
         assert_eq!(SCAN_LEN, 63);
         assert_eq!(EXPERT_STATE_DIM, 64);
     }

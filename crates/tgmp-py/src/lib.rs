@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 
 mod arrays;
 mod errors;
+mod layout;
 mod link;
 mod obs;
 mod perception;
@@ -19,6 +20,7 @@ mod terrain;
 #[pymodule]
 fn _tgmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
+    layout::register(m)?;
     robot::register(m)?;
     obs::register(m)?;
     terrain::register(m)?;

@@ -130,11 +130,9 @@ pub struct GainsConfig {
     pub head_kp: f64,
     /// Velocity gain of the head joints, N m s/rad.
     pub head_kd: f64,
-    /// Head pitch held while standing and walking, rad (head yaw is held at 0). The LiDAR sees
-    /// the whole 9 x 7 patch around a standing robot only with the head pitched down by at
-    /// least about 0.45 rad (at 0 the ground closer than about 0.7 m ahead is never in view);
-    /// the controller refuses a value outside the URDF's head-pitch limits (0.5236 rad on the
-    /// Kuavo).
+    /// Head pitch held while standing and walking, rad (head yaw is held at 0); default
+    /// `tgmp_core::kuavo::DEFAULT_HEAD_PITCH`, the pitch the policy was trained with. The
+    /// controller refuses a value outside the URDF's head-pitch limits (0.5236 rad on the Kuavo).
     pub head_pitch_rad: f64,
     /// Stand up automatically at the first valid robot state (otherwise wait for `Start`).
     pub auto_stand: bool,
@@ -149,7 +147,7 @@ impl Default for GainsConfig {
             damping_kd: 3.0,
             head_kp: 20.0,
             head_kd: 1.0,
-            head_pitch_rad: 0.45,
+            head_pitch_rad: tgmp_core::kuavo::DEFAULT_HEAD_PITCH,
             auto_stand: true,
             auto_walk: false,
         }

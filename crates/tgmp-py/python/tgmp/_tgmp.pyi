@@ -14,6 +14,35 @@ class UrdfError(TgmpError): ...
 class TerrainError(TgmpError): ...
 class PerceptionError(TgmpError): ...
 
+# --- layout: the sizes, names and defaults that training, export and the runtime share ---
+
+NUM_ACTIONS: int
+NUM_MOTORS: int
+ACTOR_FRAME_DIM: int
+HISTORY_LEN: int
+HISTORY_DIM: int
+COMMAND_DIM: int
+PROPRIO_DIM: int
+SCAN_SHAPE: tuple[int, int]
+SCAN_LEN: int
+NUM_END_EFFECTORS: int
+EXPERT_STATE_DIM: int
+OBS_CLIP: float
+HEIGHT_SCAN_CLIP: tuple[float, float]
+POLICY_JOINTS: list[str]
+HEAD_JOINTS: list[str]
+BASE_LINK: str
+FOOT_LINKS: list[str]
+HAND_LINKS: list[str]
+SOLE_CENTER: list[float]
+DEFAULT_Q0: list[float]
+DEFAULT_BASE_HEIGHT: float
+DEFAULT_HEAD_PITCH: float
+PRIVILEGED_TERMS: list[tuple[str, int, float, str]]
+"""The critic's privileged terms in order: (name, size, scale from SI units, SI unit)."""
+PRIVILEGED_DIM: int
+PRIVILEGED_CLIP: float
+
 # --- robot (tgmp.RobotModel) ---
 
 class RobotModel:
