@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import tgmp
 import torch
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
 from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
@@ -49,8 +50,16 @@ def test_random_actions_give_finite_observations_of_the_contract_shapes(kind: st
     env.close()
 
 
-def test_zero_action_at_q0_stands_for_two_seconds() -> None:
+#: Leg gains stiff enough for PD alone to hold q0 (the ankle pitch must exceed about m g h / 2 ~
+#: 220 Nm/rad); the deployed gains of `RobotConfig` are lower and leave balancing to the policy.
+STIFF_LEG_KP = (300.0, 200.0, 400.0, 500.0, 400.0, 150.0)
+STIFF_LEG_KD = (10.0, 8.0, 10.0, 12.0, 8.0, 6.0)
+
+
+def test_zero_action_at_q0_stands_for_two_seconds_with_stiff_legs() -> None:
     cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
+    cfg.robot.kp[:12] = STIFF_LEG_KP * 2
+    cfg.robot.kd[:12] = STIFF_LEG_KD * 2
     env = KuavoEnv(cfg)
     env.reset()
     start = env.base_pos.copy()
@@ -60,6 +69,62 @@ def test_zero_action_at_q0_stands_for_two_seconds() -> None:
     assert np.all(env.base_height > 0.8)
     assert np.all(-env.projected_gravity[:, 2] > np.cos(0.15))  # tilted less than 0.15 rad
     assert np.all(np.linalg.norm(env.base_pos[:, :2] - start[:, :2], axis=1) < 0.1)
+    env.close()
+
+
+def test_zero_action_on_the_deployed_gains_does_not_stand() -> None:
+    """The deployed gains cannot hold the robot by PD alone: it falls without a policy."""
+    env = KuavoEnv(small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False)))
+    env.reset()
+    fell = np.zeros(2, dtype=bool)
+    for _ in range(int(round(5.0 / env.dt))):
+        _, _, terminated, _, _ = env.step(torch.zeros(2, 26))
+        fell |= terminated.numpy()
+    assert fell.all()
+    env.close()
+
+
+def test_the_head_is_held_at_the_runtime_pitch() -> None:
+    env = KuavoEnv(small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False)))
+    env.reset()
+    for _ in range(25):
+        env.step(torch.zeros(2, 26))
+    head = env.backend.qpos[:, env._head_qpos]
+    np.testing.assert_allclose(head[:, 0], 0.0, atol=0.02)
+    np.testing.assert_allclose(head[:, 1], tgmp.DEFAULT_HEAD_PITCH, atol=0.02)
+    env.close()
+
+
+def test_standing_contact_forces_reach_the_critic_unsaturated() -> None:
+    """A standing robot's privileged contact forces carry its weight, well inside the clip."""
+    cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
+    cfg.robot.kp[:12] = STIFF_LEG_KP * 2
+    cfg.robot.kd[:12] = STIFF_LEG_KD * 2
+    env = KuavoEnv(cfg)
+    env.reset()
+    for _ in range(50):
+        obs, *_ = env.step(torch.zeros(2, 26))
+    privileged = obs.critic[:, -PRIVILEGED_DIM:].numpy().astype(np.float64)
+    offsets = np.cumsum([0] + [size for _, size, _, _ in tgmp.PRIVILEGED_TERMS])
+    names = [name for name, *_ in tgmp.PRIVILEGED_TERMS]
+    k = names.index("contact_force")
+    scale = tgmp.PRIVILEGED_TERMS[k][2]
+    forces = privileged[:, offsets[k] : offsets[k + 1]].reshape(2, 2, 3) / scale
+    weight = env.model.body_subtreemass[env.layout.base_body] * 9.81
+    # The sensor reports the force on the world (negative z); the old +-100 clip gave 200 N.
+    np.testing.assert_allclose(-forces[:, :, 2].sum(axis=1), weight, rtol=0.05)
+    assert np.all(np.abs(privileged) < tgmp.PRIVILEGED_CLIP / 10)
+    env.close()
+
+
+def test_gain_variants_scale_the_actuators_they_report() -> None:
+    env = KuavoEnv(small_config(("flat",), num_envs=8))
+    act = env.layout.policy_actuators
+    nominal = np.asarray(env.cfg.robot.kp)
+    for k, model in enumerate(env.variants.models):
+        np.testing.assert_allclose(model.actuator_gainprm[act, 0], nominal * env.variants.kp_scale[k])
+        np.testing.assert_allclose(-model.actuator_biasprm[act, 1], nominal * env.variants.kp_scale[k])
+    assert env.variants.kp_scale[0] == 1.0 and len(set(env.variants.kp_scale.round(6))) > 1
     env.close()
 
 

@@ -55,6 +55,8 @@ def constructed_state() -> StepState:
         foot_contact=np.array([[True, False], [False, False]]),
         d_toe=np.array([[0.025, 0.2], [np.inf, 0.05]]),
         d_sole=np.array([[0.07, 0.5], [0.0, 0.0]]),
+        # Robot 0's left foot lands after 0.5 s in the air; robot 1's after 0.6 s, but standing.
+        touchdown_air_time=np.array([[0.5, 0.0], [0.6, 0.0]]),
         non_foot_contact=np.array([False, True]),
         terminated=np.array([False, True]),
     )
@@ -88,6 +90,10 @@ EXPECTED_ROBOT0 = {
     "foothold_toe": -0.125,
     # sole threshold 0.02: left foot in contact, clip(0.07 - 0.02) = 0.05; right foot in the air
     "foothold_sole": -0.05,
+    # one touchdown after 0.5 s, target 0.4 s, command |(1.0, -0.1)| > 0.1
+    "feet_air_time": 0.5 - 0.4,
+    # upright
+    "orientation": 0.0,
 }
 
 
@@ -105,6 +111,9 @@ def test_terms_at_rest() -> None:
     # A toe distance of inf (no terrain below) and exactly the threshold give no penalty.
     assert value["foothold_toe"] == 0.0
     assert all(value[k] == 0.0 for k in ("joint_vel", "joint_torque", "feet_slide", "contact_force"))
+    # A zero command asks for no steps; a 1.2 rad tilt costs sin(1.2)^2.
+    assert value["feet_air_time"] == 0.0
+    assert value["orientation"] == pytest.approx(math.sin(1.2) ** 2)
 
 
 def test_every_term_has_a_weight() -> None:
@@ -130,6 +139,8 @@ def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
         "foothold_toe": 1.0,
         "foothold_sole": 1.0,
     }
+    # The opt-in terms are off by default: the paper's table is the default total.
+    assert RewardWeights().feet_air_time == 0.0 and RewardWeights().orientation == 0.0
     expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
     assert total[0] == pytest.approx(expected, rel=1e-12)
     assert terms["termination"][1] == pytest.approx(-200.0 * dt)

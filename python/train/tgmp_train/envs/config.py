@@ -15,32 +15,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+import tgmp
+
 from tgmp_train.robot_assets import KUAVO_URDF
 
-#: The project's robot description (CONTRACTS section 1), installed with the package.
+#: The project's robot description (docs/specification.md, "Robot"), installed with the package.
 DEFAULT_URDF = KUAVO_URDF
 
-#: Policy joints in policy order (CONTRACTS section 1).
-POLICY_JOINTS: tuple[str, ...] = (
-    *(f"leg_l{i}_joint" for i in range(1, 7)),
-    *(f"leg_r{i}_joint" for i in range(1, 7)),
-    *(f"zarm_l{i}_joint" for i in range(1, 8)),
-    *(f"zarm_r{i}_joint" for i in range(1, 8)),
-)
+#: Policy joints in policy order (tgmp-core `kuavo::POLICY_JOINTS`).
+POLICY_JOINTS: tuple[str, ...] = tuple(tgmp.POLICY_JOINTS)
 
-#: Head joints: in the model, held at 0 by a stiff PD (not policy-controlled).
-HEAD_JOINTS: tuple[str, ...] = ("zhead_1_joint", "zhead_2_joint")
+#: Head joints (yaw, pitch): in the model, held by a stiff PD at (0, `RobotConfig.head_pitch`).
+HEAD_JOINTS: tuple[str, ...] = tuple(tgmp.HEAD_JOINTS)
 
-NUM_ACTIONS = len(POLICY_JOINTS)
+NUM_ACTIONS = tgmp.NUM_ACTIONS
 
 # Per-leg (hip roll, hip yaw, hip pitch, knee, ankle pitch, ankle roll) and per-arm (7) figures.
-_LEG_Q0 = (0.0, 0.0, -0.28, 0.62, -0.34, 0.0)
-_ARM_L_Q0 = (0.0, 0.1, 0.0, -0.3, 0.0, 0.0, 0.0)
-_ARM_R_Q0 = (0.0, -0.1, 0.0, -0.3, 0.0, 0.0, 0.0)
-_LEG_KP = (300.0, 200.0, 400.0, 500.0, 400.0, 150.0)
-_LEG_KD = (10.0, 8.0, 10.0, 12.0, 8.0, 6.0)
-_ARM_KP = (40.0, 40.0, 20.0, 20.0, 10.0, 10.0, 10.0)
-_ARM_KD = (3.0, 3.0, 2.0, 2.0, 1.0, 1.0, 1.0)
+# Gains: what Leju deploys on the Kuavo 4Pro with its own AMP walking policy (LejuLab-Deploy,
+# config 46 `config_amp.yaml`); the runtime sends the contract's gains with every command, so
+# these are the gains the robot runs.
+_LEG_KP = (100.0, 100.0, 80.0, 80.0, 30.0, 30.0)
+_LEG_KD = (4.0,) * 6
+_ARM_KP = (30.0, 30.0, 30.0, 20.0, 10.0, 10.0, 10.0)
+_ARM_KD = (3.0,) * 7
 _LEG_ARMATURE = (0.12, 0.0508, 0.0508, 0.12, 0.05, 0.05)
 _LEG_DAMPING = (2.0, 0.5, 0.5, 2.0, 1.0, 1.0)
 _LEG_FRICTIONLOSS = (0.05, 0.02, 0.02, 0.05, 0.05, 0.05)
@@ -63,24 +60,27 @@ class RobotConfig:
     """Name of the floating-base link."""
     foot_links: tuple[str, str] = ("leg_l6_link", "leg_r6_link")
     """Left and right foot links (ankle-roll links); their contacts are allowed, all others terminate."""
-    sole_center: tuple[float, float, float] = (0.048838, 0.0, -0.0595)
+    sole_center: tuple[float, float, float] = tuple(tgmp.SOLE_CENTER)  # type: ignore[assignment]
     """Sole centre in the foot link frame, m (tgmp-core `kuavo::SOLE_CENTER`)."""
-    q0: list[float] = field(default_factory=lambda: _legs_arms(_LEG_Q0, _ARM_L_Q0, _ARM_R_Q0))
+    q0: list[float] = field(default_factory=lambda: list(tgmp.DEFAULT_Q0))
     """Default pose of the 26 policy joints, rad (tgmp-core `kuavo::DEFAULT_Q0`)."""
-    base_height: float = 0.852
+    base_height: float = tgmp.DEFAULT_BASE_HEIGHT
     """Base height above the sole plane at q0 with flat feet, m (tgmp-core `kuavo::DEFAULT_BASE_HEIGHT`)."""
     spawn_clearance: float = 0.01
     """Extra height above the terrain at which robots are spawned, m."""
     kp: list[float] = field(default_factory=lambda: _legs_arms(_LEG_KP, _ARM_KP, _ARM_KP))
-    """PD stiffness of the 26 policy joints, Nm/rad. The legs are much stiffer than Leju's Kuavo 5 RL
-    gains ([60, 60, 80, 95, 55, 55]) so that the robot stands at q0 under zero action with PD alone:
-    each ankle pitch must exceed half of m g h (~51.7 kg x 9.81 x 0.86 m / 2 ~ 220 Nm/rad) or the
-    robot tips about the ankles, and knees below ~500 Nm/rad sag until the CoM leaves the soles
-    (measured: knee 400 falls within 3.3 s, 500 stands for 10 s; tested in test_env.py)."""
+    """PD stiffness of the 26 policy joints, Nm/rad: Leju's deployed Kuavo 4Pro gains (legs
+    [100, 100, 80, 80, 30, 30], arms [30, 30, 30, 20, 10, 10, 10]). With these the robot does not
+    stand at zero action (the ankle pitch would need about m g h / 2 ~ 220 Nm/rad to hold it):
+    the policy balances it, as RL humanoids on their deployed gains do."""
     kd: list[float] = field(default_factory=lambda: _legs_arms(_LEG_KD, _ARM_KD, _ARM_KD))
     """PD damping of the 26 policy joints, Nm s/rad."""
     head_kp: float = 20.0
-    """PD stiffness holding both head joints at 0, Nm/rad."""
+    """PD stiffness holding the head joints, Nm/rad (the runtime's `gains.head-kp`)."""
+    head_pitch: float = tgmp.DEFAULT_HEAD_PITCH
+    """Pitch the head is held at, rad (yaw at 0): where the runtime holds it on the robot
+    (tgmp-core `kuavo::DEFAULT_HEAD_PITCH`), so the simulated LiDAR and the mass distribution
+    match deployment."""
     head_kd: float = 1.0
     """PD damping of the head joints, Nm s/rad."""
     action_scale: float = 0.25
@@ -201,6 +201,10 @@ class DomainRandConfig:
     """Ground friction coefficient."""
     com_offset: tuple[float, float] = (-0.03, 0.03)
     """Offset of the base link's centre of mass along each axis, m."""
+    kp_scale: tuple[float, float] = (0.8, 1.2)
+    """Factor on every policy joint's PD stiffness, one draw per model variant."""
+    kd_scale: tuple[float, float] = (0.8, 1.2)
+    """Factor on every policy joint's PD damping, one draw per model variant."""
     action_delay_steps: tuple[int, int] = (0, 2)
     """Action delay in physics steps (inclusive range, at most `decimation`)."""
     push_interval: float = 8.0
@@ -255,6 +259,11 @@ class RewardWeights:
     """r_toe = -max(0, ((d_toe_thr - d_toe) / d_toe_thr)^3), summed over feet (already negative)."""
     foothold_sole: float = 1.0
     """r_sole = -clip(d_sole - d_sole_thr, 0, 1) * contact, summed over feet (already negative)."""
+    feet_air_time: float = 0.0
+    """Opt-in, not in the paper: sum_feet (t_air - air_time_target) * 1[touchdown], while the
+    commanded planar speed exceeds `moving_command` (legged_gym's stepping term; 0 = off)."""
+    orientation: float = 0.0
+    """Opt-in, not in the paper: |g_xy|^2 of the projected gravity (0 = off)."""
 
 
 @dataclass
@@ -275,6 +284,10 @@ class RewardConfig:
     """d_toe threshold of the foothold penalty, m (tgmp-core `foothold::DEFAULT_TOE_THRESHOLD`)."""
     sole_threshold: float = 0.02
     """d_sole threshold of the foothold penalty, m (tgmp-core `foothold::DEFAULT_SOLE_THRESHOLD`)."""
+    air_time_target: float = 0.4
+    """Swing duration at which the feet-air-time term turns positive, s."""
+    moving_command: float = 0.1
+    """Commanded planar speed above which the robot is asked to step, m/s."""
     style_weight: float = 0.0
     """Weight of the style reward hook (set by the training code together with the hook)."""
 
@@ -360,8 +373,6 @@ class EnvConfig:
     """Terminations."""
     evaluation: EvalConfig = field(default_factory=EvalConfig)
     """Success-rate protocol (used when the environment is built with `evaluation=True`)."""
-    obs_clip: float = 100.0
-    """Clip of the critic's privileged extras (SI units; the runner's normaliser scales them)."""
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:

@@ -19,6 +19,7 @@ Everything the learner sees comes back as torch tensors (`EnvObs`), rewards per 
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -34,11 +35,14 @@ from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 from tgmp_train.envs.terrain_grid import TerrainGrid
 
-#: Length of the privileged critic extras (the paper's observation table, privileged rows).
-PRIVILEGED_DIM = 3 + 26 + 26 + 6 + 6 + 1 + 1 + 3 + 1 + 3 + 3 + 2 + 2
+#: Length of the privileged critic extras (tgmp-core `obs::PRIVILEGED_TERMS`).
+PRIVILEGED_DIM = tgmp.PRIVILEGED_DIM
 
-#: The flattened actor history O_t (CONTRACTS section 2).
-HISTORY_DIM = 420
+#: The flattened actor history O_t (tgmp-core `obs::HISTORY_DIM`).
+HISTORY_DIM = tgmp.HISTORY_DIM
+
+#: Per-value scale of the privileged extras, from the term table (SI units -> order 1).
+_PRIVILEGED_SCALE = np.concatenate([np.full(size, scale) for _, size, scale, _ in tgmp.PRIVILEGED_TERMS])
 
 #: Rays start this far above the point they measure (so a point slightly below ground still hits), m.
 _RAY_LIFT = 1.0
@@ -132,6 +136,7 @@ class KuavoEnv:
             self._check_start_jitter()
         self._init_buffers()
         self.style_reward: StyleRewardFn | None = None
+        self._keep_rows = False
         self.reset()
 
     # ----------------------------------------------------------------------------------- setup
@@ -200,6 +205,8 @@ class KuavoEnv:
         self._xfrc = np.zeros((n, cfg.sim.decimation, self.model.nbody, 6))
         head = [self.model.actuator(ROBOT_PREFIX + j.removesuffix("_joint") + "_pd").id for j in HEAD_JOINTS]
         self._head_act = np.array(head)
+        self._head_target = np.array([0.0, cfg.robot.head_pitch])
+        self._head_qpos = np.array([self.model.joint(ROBOT_PREFIX + j).qposadr[0] for j in HEAD_JOINTS])
         self._substep = np.arange(cfg.sim.decimation)
         self.actions = np.zeros((n, NUM_ACTIONS))
         self.last_actions = np.zeros((n, NUM_ACTIONS))
@@ -223,6 +230,7 @@ class KuavoEnv:
         self.push_start = np.full(n, np.inf)
         self.push_end = np.zeros(n)
         self.feet_air_time = np.zeros((n, 2))
+        self.touchdown_air_time = np.zeros((n, 2))
         self.episode_sums: dict[str, np.ndarray] = {}
         self.outcomes: list[tuple[str, int]] = []
 
@@ -247,8 +255,9 @@ class KuavoEnv:
             The first observations.
         """
         ids = np.arange(self.num_envs)
-        if not self.evaluation:
+        if not self.evaluation and not self._keep_rows:
             self.row[:] = self.rng.integers(0, self.cfg.terrain.initial_max_row + 1, size=self.num_envs)
+        self._keep_rows = False
         self._reset_ids(ids)
         self._read_state()
         self._geometry()
@@ -355,7 +364,7 @@ class KuavoEnv:
             ids: (K,) robot indices.
             base_pos: (K, 3) base position, world frame, m.
             base_quat: (K, 4) base orientation (w, x, y, z).
-            q: (K, 26) policy joint positions, rad (head joints at 0).
+            q: (K, 26) policy joint positions, rad (the head keeps its held pose).
 
         Returns:
             The observations of all robots after the change.
@@ -372,6 +381,31 @@ class KuavoEnv:
         self._read_state()
         self._geometry()
         return self._observations()
+
+    def state_dict(self) -> dict:
+        """What a resumed training run needs to continue this environment's streams: the
+        curriculum rows and both random generators (tensors and strings only)."""
+        return {
+            "row": torch.from_numpy(self.row.copy()),
+            "rng": json.dumps(self.rng.bit_generator.state),
+            "start_rng": json.dumps(self.start_rng.bit_generator.state),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restores :meth:`state_dict`; the next :meth:`reset` keeps the restored rows.
+
+        Raises:
+            ValueError: The state is for another number of robots.
+        """
+        row = state["row"].numpy()
+        if row.shape != (self.num_envs,):
+            raise ValueError(
+                f"environment state holds {row.shape[0]} robots, this environment {self.num_envs}"
+            )
+        self.row[:] = np.clip(row, 0, self.grid.num_rows - 1)
+        self.rng.bit_generator.state = json.loads(state["rng"])
+        self.start_rng.bit_generator.state = json.loads(state["start_rng"])
+        self._keep_rows = True
 
     def success_rates(self) -> dict[str, float]:
         """Success rate per evaluation terrain over the trials finished so far (evaluation mode)."""
@@ -394,7 +428,7 @@ class KuavoEnv:
         self._ctrl[:, :, :NUM_ACTIONS] = np.where(
             held[:, :, None], self.targets[:, None, :], new_targets[:, None]
         )
-        self._ctrl[:, :, self._head_act] = 0.0
+        self._ctrl[:, :, self._head_act] = self._head_target
         self.targets[:] = new_targets
         self._update_pushes()
         self._xfrc[:] = 0.0
@@ -403,9 +437,10 @@ class KuavoEnv:
         self.backend.step(self._ctrl, self._xfrc)
 
     def _hold_ctrl(self, targets: np.ndarray, count: int) -> np.ndarray:
-        """(count, nu) controls holding policy joints at `targets` ((26,)) and the head at 0."""
+        """(count, nu) controls holding policy joints at `targets` ((26,)) and the head at its pitch."""
         ctrl = np.zeros((count, self.model.nu))
         ctrl[:, :NUM_ACTIONS] = targets
+        ctrl[:, self._head_act] = self._head_target
         return ctrl
 
     def _update_pushes(self) -> None:
@@ -483,6 +518,8 @@ class KuavoEnv:
         self.non_foot_contact = np.any(robot_found > feet_found, axis=1)
         if advance:
             self.feet_air_time += self.dt
+            touchdown = self.foot_contact & (self.feet_air_time > self.dt)
+            self.touchdown_air_time = np.where(touchdown, self.feet_air_time, 0.0)
             self.feet_air_time[self.foot_contact] = 0.0
 
     def _geometry(self) -> None:
@@ -526,6 +563,7 @@ class KuavoEnv:
             foot_contact=self.foot_contact,
             d_toe=self.d_toe,
             d_sole=self.d_sole,
+            touchdown_air_time=self.touchdown_air_time,
             non_foot_contact=self.non_foot_contact,
             terminated=terminated,
         )
@@ -549,6 +587,7 @@ class KuavoEnv:
         qpos[:, r + 3] = np.cos(heading / 2.0)
         qpos[:, r + 6] = np.sin(heading / 2.0)
         qpos[:, self.layout.qpos_joints] = q
+        qpos[:, self._head_qpos] = self._head_target
         self.backend.set_state(ids, qpos, np.zeros((k, self.model.nv)))
         self.spawn_xy[ids] = start[:, :2]
         variants = self.rng.integers(0, len(self.variants.models), size=k)
@@ -566,6 +605,7 @@ class KuavoEnv:
         self.push_torque[ids] = 0.0
         self._clear_actions(ids)
         self.feet_air_time[ids] = 0.0
+        self.touchdown_air_time[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
         self._resample_commands(ids)
@@ -689,7 +729,7 @@ class KuavoEnv:
                 self.qdd,
                 self.foot_vel.reshape(self.num_envs, 6),
                 self.foot_force.reshape(self.num_envs, 6),
-                self.variants.mass[v, None],
+                self.variants.added_mass[v, None],
                 self.variants.friction[v, None],
                 self.variants.com_offset[v],
                 delay_s[:, None],
@@ -721,7 +761,9 @@ class KuavoEnv:
         scan = self.obs_builder.height_scan(
             np.ascontiguousarray(raw + self._noise(dr.noise_height, raw.shape))
         )
-        privileged = np.clip(self._privileged(), -self.cfg.obs_clip, self.cfg.obs_clip)
+        privileged = np.clip(
+            self._privileged() * _PRIVILEGED_SCALE, -tgmp.PRIVILEGED_CLIP, tgmp.PRIVILEGED_CLIP
+        )
         critic = np.concatenate([proprio, scan, privileged], axis=1)
         return EnvObs(
             actor=self._tensor(proprio[:, :HISTORY_DIM]),

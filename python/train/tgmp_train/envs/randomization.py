@@ -25,14 +25,20 @@ class Variants:
     Attributes:
         models: K models (index = variant id).
         mass: (K,) total robot mass, kg.
+        added_mass: (K,) mass added to the base link, kg (0 for the nominal variant).
         friction: (K,) ground friction coefficient.
         com_offset: (K, 3) offset added to the base link's centre of mass, base frame, m.
+        kp_scale: (K,) factor on the policy joints' PD stiffness.
+        kd_scale: (K,) factor on the policy joints' PD damping.
     """
 
     models: list[mujoco.MjModel]
     mass: np.ndarray
+    added_mass: np.ndarray
     friction: np.ndarray
     com_offset: np.ndarray
+    kp_scale: np.ndarray
+    kd_scale: np.ndarray
 
 
 def make_variants(
@@ -48,7 +54,7 @@ def make_variants(
     Args:
         model: The compiled scene.
         layout: Where the base body and the geoms are.
-        cfg: Ranges of added base mass, friction and CoM offset.
+        cfg: Ranges of added base mass, friction, CoM offset and PD gain factors.
         count: K, the number of variants wanted.
         nominal_friction: Friction of the nominal variant.
         rng: Source of the draws.
@@ -60,7 +66,9 @@ def make_variants(
     added = rng.uniform(*cfg.added_mass, size=count)
     friction = rng.uniform(*cfg.friction, size=count)
     com = rng.uniform(*cfg.com_offset, size=(count, 3))
-    added[0], friction[0], com[0] = 0.0, nominal_friction, 0.0
+    kp_scale = rng.uniform(*cfg.kp_scale, size=count)
+    kd_scale = rng.uniform(*cfg.kd_scale, size=count)
+    added[0], friction[0], com[0], kp_scale[0], kd_scale[0] = 0.0, nominal_friction, 0.0, 1.0, 1.0
     base = layout.base_body
     robot_mass = float(model.body_subtreemass[base])
     models = []
@@ -70,5 +78,18 @@ def make_variants(
         variant.body_ipos[base] += com[k]
         variant.geom_friction[layout.terrain_geoms, 0] = friction[k]
         variant.geom_friction[layout.robot_geoms, 0] = friction[k]
+        # Position actuators: force = kp ctrl - kp q - kd qdot (gainprm[0], biasprm[1], biasprm[2]).
+        policy = layout.policy_actuators
+        variant.actuator_gainprm[policy, 0] *= kp_scale[k]
+        variant.actuator_biasprm[policy, 1] *= kp_scale[k]
+        variant.actuator_biasprm[policy, 2] *= kd_scale[k]
         models.append(variant)
-    return Variants(models=models, mass=robot_mass + added, friction=friction, com_offset=com)
+    return Variants(
+        models=models,
+        mass=robot_mass + added,
+        added_mass=added,
+        friction=friction,
+        com_offset=com,
+        kp_scale=kp_scale,
+        kd_scale=kd_scale,
+    )

@@ -43,6 +43,8 @@ class StepState:
         foot_contact: (N, 2) whether each foot touches the terrain.
         d_toe: (N, 2) toe-to-terrain distance of each foot, m (inf: no terrain in range).
         d_sole: (N, 2) largest sole-to-terrain distance of each foot, m.
+        touchdown_air_time: (N, 2) for a foot that touched down in this step, the time it was in
+            the air before, s; 0 for every other foot.
         non_foot_contact: (N,) whether a non-foot body touched the terrain during the step.
         terminated: (N,) reset by a termination (not a time-out).
     """
@@ -65,6 +67,7 @@ class StepState:
     foot_contact: np.ndarray
     d_toe: np.ndarray
     d_sole: np.ndarray
+    touchdown_air_time: np.ndarray
     non_foot_contact: np.ndarray
     terminated: np.ndarray
 
@@ -158,6 +161,19 @@ def reward_foothold_sole(s: StepState, cfg: RewardConfig) -> np.ndarray:
     return _foothold(s, cfg)[1]
 
 
+def reward_feet_air_time(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_feet (t_air - target) * 1[touchdown], while the planar command exceeds `moving_command`, s."""
+    touchdown = s.touchdown_air_time > 0.0
+    steps = np.sum((s.touchdown_air_time - cfg.air_time_target) * touchdown, axis=1)
+    moving = np.linalg.norm(s.command[:, :2], axis=1) > cfg.moving_command
+    return steps * moving
+
+
+def reward_orientation(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """|g_xy|^2: the squared tilt of the base, from the projected gravity."""
+    return np.sum(s.projected_gravity[:, :2] ** 2, axis=1)
+
+
 #: Every term, by name (= the field of `RewardWeights` that weights it).
 REWARD_TERMS: dict[str, RewardFn] = {
     "lin_vel_tracking": reward_lin_vel_tracking,
@@ -174,6 +190,8 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "termination": reward_termination,
     "foothold_toe": reward_foothold_toe,
     "foothold_sole": reward_foothold_sole,
+    "feet_air_time": reward_feet_air_time,
+    "orientation": reward_orientation,
 }
 
 

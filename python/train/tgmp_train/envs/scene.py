@@ -7,8 +7,8 @@ copies of the model (see `backend.py`).
 
 Robot geoms collide with the terrain only (`contype`/`conaffinity` bits below) unless
 `RobotConfig.self_collision` is set. Each policy joint gets a MuJoCo `position` actuator, which is
-exactly the contract's PD law `tau = clip(Kp (q* - q) - Kd qdot, -effort, effort)` (CONTRACTS
-section 2) evaluated inside every physics step; the two head joints get a stiff PD holding them at 0.
+exactly the contract's PD law `tau = clip(Kp (q* - q) - Kd qdot, -effort, effort)` evaluated inside every
+physics step; the two head joints get a PD holding them at yaw 0 and `RobotConfig.head_pitch`.
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ class SceneLayout:
         qvel_root: qvel address of the free joint (6 numbers: world linear, body-frame angular).
         joint_limits: (26, 2) position limits of the policy joints, rad.
         effort_limits: (26,) torque limits of the policy joints, Nm.
+        policy_actuators: (26,) actuator ids of the policy joints' PD actuators.
         base_body: body id of the base link.
         foot_bodies: (2,) body ids of the left and right foot links.
         sensor_torque: slice of sensordata with the 26 actuator torques.
@@ -74,6 +75,7 @@ class SceneLayout:
     qvel_root: int
     joint_limits: np.ndarray
     effort_limits: np.ndarray
+    policy_actuators: np.ndarray
     base_body: int
     foot_bodies: np.ndarray
     sensor_torque: slice
@@ -302,6 +304,9 @@ def _layout(model: mujoco.MjModel, cfg: RobotConfig, terrain_geom_names: list[st
         qvel_root=int(model.jnt_dofadr[root]),
         joint_limits=model.jnt_range[joint_ids].copy(),
         effort_limits=model.jnt_actfrcrange[joint_ids, 1].copy(),
+        policy_actuators=np.array(
+            [model.actuator(ROBOT_PREFIX + name.removesuffix("_joint") + "_pd").id for name in POLICY_JOINTS]
+        ),
         base_body=base,
         foot_bodies=feet,
         sensor_torque=_sensor_slice(model, POLICY_JOINTS[0] + "_tau", len(POLICY_JOINTS)),
