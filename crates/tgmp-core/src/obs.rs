@@ -54,6 +54,15 @@ pub const ACTOR_FRAME_DIM: usize = 3 + 3 + 3 * NUM_ACTIONS;
 pub const HISTORY_LEN: usize = 5;
 /// The flattened history `O_t`.
 pub const HISTORY_DIM: usize = HISTORY_LEN * ACTOR_FRAME_DIM;
+/// Names and sizes of the actor-frame terms, in frame order.
+pub const FRAME_TERMS: [(&str, usize); 5] = [
+    ("base_ang_vel", 3),
+    ("projected_gravity", 3),
+    ("joint_pos", NUM_ACTIONS),
+    ("joint_vel", NUM_ACTIONS),
+    ("last_action", NUM_ACTIONS),
+];
+
 /// The velocity command `c_t = [v_x, v_y, w_z]`.
 pub const COMMAND_DIM: usize = 3;
 /// The policy's `proprio` input: `[O_t, c_t]`.
@@ -137,6 +146,7 @@ mod tests {
         assert_eq!(HISTORY_DIM, 420);
         assert_eq!(PROPRIO_DIM, 423);
         assert_eq!(PRIVILEGED_DIM, 83);
+        assert_eq!(FRAME_TERMS.iter().map(|t| t.1).sum::<usize>(), ACTOR_FRAME_DIM);
         assert_eq!(SCAN_LEN, 63);
         assert_eq!(EXPERT_STATE_DIM, 64);
     }

@@ -19,6 +19,8 @@ class PerceptionError(TgmpError): ...
 NUM_ACTIONS: int
 NUM_MOTORS: int
 ACTOR_FRAME_DIM: int
+FRAME_TERMS: list[tuple[str, int]]
+"""The actor-frame terms in frame order: (name, size)."""
 HISTORY_LEN: int
 HISTORY_DIM: int
 COMMAND_DIM: int

@@ -5,18 +5,22 @@ Per mini-batch: the clipped surrogate ``-min(r A, clip(r, 1 - e, 1 + e) A)``, th
 with the global gradient norm clipped. The learning rate is divided by 1.5 when the mean KL
 divergence between the old and new Gaussian exceeds twice the target, and multiplied by 1.5 when it
 falls below half of it. When an :class:`~tgmp_train.algorithms.amp.AMP` is given, each mini-batch
-also makes one discriminator step on its policy transitions.
+also makes one discriminator step on its policy transitions. With ``symmetry`` on, every mini-batch
+is joined by its mirror image (:mod:`tgmp_train.algorithms.symmetry`: mirrored observations and
+actions with the same advantages, returns and old log-probabilities, as rsl_rl's symmetry
+augmentation), so both sides of a gait learn from each transition.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
 
 from tgmp_train.algorithms.amp import AMP
 from tgmp_train.algorithms.checks import check_finite, check_gradients
+from tgmp_train.algorithms.symmetry import Mirrors, TorchMirror
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.storage.rollout import MiniBatch, RolloutStorage
 
@@ -55,6 +59,8 @@ class PPOConfig:
     """Ceiling of the adaptive learning rate."""
     max_grad_norm: float = 1.0
     """Global gradient-norm clip."""
+    symmetry: bool = False
+    """Opt-in, not in the paper: augment every mini-batch with its left/right mirror image."""
 
     def __post_init__(self) -> None:
         if self.schedule not in ("adaptive", "fixed"):
@@ -90,10 +96,23 @@ class PPO:
     """
 
     def __init__(
-        self, actor_critic: ActorCritic, config: PPOConfig, generator: torch.Generator | None = None
+        self,
+        actor_critic: ActorCritic,
+        config: PPOConfig,
+        generator: torch.Generator | None = None,
+        mirrors: Mirrors | None = None,
     ) -> None:
         self.actor_critic = actor_critic
         self.config = config
+        if config.symmetry and mirrors is None:
+            raise ValueError("PPOConfig.symmetry needs the robot's mirrors")
+        self.mirrors = mirrors if config.symmetry else None
+        device = next(actor_critic.parameters()).device
+        self._torch_mirrors = (
+            {name: getattr(mirrors, name).torch(device) for name in Mirrors.__dataclass_fields__}
+            if self.mirrors is not None
+            else {}
+        )
         self.learning_rate = config.learning_rate
         self.optimizer = torch.optim.Adam(actor_critic.parameters(), lr=self.learning_rate)
         self.generator = generator
@@ -158,6 +177,8 @@ class PPO:
         sums: dict[str, float] = {}
         count = 0
         for batch in storage.mini_batches(cfg.num_mini_batches, cfg.num_learning_epochs, self.generator):
+            if self._torch_mirrors:
+                batch = mirror_augment(batch, self._torch_mirrors)
             terms, kl = self.losses(batch)
             for name, value in terms.items():
                 check_finite(f"PPO loss term '{name}'", value)
@@ -188,3 +209,39 @@ class PPO:
         result["policy/learning_rate"] = self.learning_rate
         result["policy/std"] = self.actor_critic.std.mean().item()
         return result
+
+
+def mirror_augment(batch: MiniBatch, mirrors: dict[str, TorchMirror]) -> MiniBatch:
+    """The mini-batch followed by its mirror image (2 B rows).
+
+    Observations, actions, the old mean and the expert states are mirrored; the old standard
+    deviation is permuted only (it is positive); log-probabilities, values, returns and advantages
+    are repeated.
+
+    Args:
+        batch: The mini-batch.
+        mirrors: The torch mirrors by :class:`Mirrors` field name.
+
+    Returns:
+        The augmented mini-batch.
+    """
+    act = mirrors["actions"]
+
+    def both(x: torch.Tensor, mirrored: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x, mirrored])
+
+    return replace(
+        batch,
+        proprio=both(batch.proprio, mirrors["proprio"](batch.proprio)),
+        height_scan=both(batch.height_scan, mirrors["height_scan"](batch.height_scan)),
+        privileged=both(batch.privileged, mirrors["privileged"](batch.privileged)),
+        actions=both(batch.actions, act(batch.actions)),
+        old_mean=both(batch.old_mean, act(batch.old_mean)),
+        old_std=both(batch.old_std, batch.old_std.index_select(-1, act.index)),
+        old_log_probs=batch.old_log_probs.repeat(2),
+        old_values=batch.old_values.repeat(2),
+        returns=batch.returns.repeat(2),
+        advantages=batch.advantages.repeat(2),
+        expert_state=both(batch.expert_state, mirrors["expert_state"](batch.expert_state)),
+        next_expert_state=both(batch.next_expert_state, mirrors["expert_state"](batch.next_expert_state)),
+    )
