@@ -5,19 +5,31 @@
     tgmp-train train-prior --datasets flat.mcap stairs_up.mcap ...
     tgmp-train train-policy --method ours --prior runs/prior/model_20000.pt
     tgmp-train export --checkpoint runs/policy/model_1500.pt --output policy.onnx
+    tgmp-train train-policy --recipe walk_flat --runner.log-dir ~/runs/walk   # a shipped recipe
 
-Each subcommand parses its configuration dataclass with tyro and calls one function.
+Each subcommand parses its configuration dataclass with tyro and calls one function. The training
+subcommands also take ``--recipe NAME_OR_TOML``: a TOML file of config fields (or the name of one
+shipped in ``tgmp_train/recipes``) that replaces the defaults; flags after it override the file.
 """
 
 from __future__ import annotations
 
 import logging
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Any
 
+import tomllib
 import tyro
 
 from tgmp_train.configs import CollectConfig, ExportConfig, TrainExpertConfig, TrainPolicyConfig
+from tgmp_train.envs.config import from_dict
 from tgmp_train.runners.prior import PriorConfig
+
+#: Recipes shipped with the package.
+RECIPES_DIR = Path(__file__).resolve().parent / "recipes"
+
+#: Subcommands that take ``--recipe``, with their config classes.
+RECIPE_COMMANDS: dict[str, type] = {"train-policy": TrainPolicyConfig, "train-expert": TrainExpertConfig}
 
 logger = logging.getLogger("tgmp_train")
 
@@ -64,14 +76,68 @@ def run(command: TrainExpertConfig | CollectConfig | PriorConfig | TrainPolicyCo
             logger.info("exported %s: %s", command.output, report)
 
 
+def load_recipe(name: str, cls: type) -> Any:
+    """A config of class ``cls`` from a recipe: a TOML path, or the name of a shipped recipe.
+
+    Args:
+        name: ``path/to/file.toml`` or ``walk_flat`` (``tgmp_train/recipes/walk_flat.toml``).
+        cls: The config dataclass.
+
+    Returns:
+        The config, with the defaults of ``cls`` for every field the file does not set.
+
+    Raises:
+        FileNotFoundError: No such file and no shipped recipe of that name (lists the shipped ones).
+        ValueError: The file is not valid TOML, or sets a field ``cls`` does not have (names it).
+    """
+    path = Path(name)
+    if not path.is_file():
+        path = RECIPES_DIR / f"{name}.toml"
+    if not path.is_file():
+        shipped = sorted(p.stem for p in RECIPES_DIR.glob("*.toml"))
+        raise FileNotFoundError(
+            f"recipe {name!r}: no such file, and no shipped recipe of that name ({shipped})"
+        )
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"recipe {path}: not valid TOML: {err}") from err
+    try:
+        return from_dict(cls, data)
+    except ValueError as err:
+        raise ValueError(f"recipe {path}: {err}") from err
+
+
+def parse(args: list[str]) -> Any:
+    """Parses a command line; a training subcommand's ``--recipe`` supplies its defaults.
+
+    Args:
+        args: Command-line arguments without the program name.
+
+    Returns:
+        The parsed configuration of the subcommand.
+    """
+    if args and args[0] in RECIPE_COMMANDS and "--recipe" in args:
+        at = args.index("--recipe")
+        if at + 1 >= len(args):
+            raise SystemExit("--recipe needs a recipe name or a TOML file")
+        cls = RECIPE_COMMANDS[args[0]]
+        default = load_recipe(args[at + 1], cls)
+        rest = args[1:at] + args[at + 2 :]
+        return tyro.cli(cls, args=rest, default=default, prog=f"tgmp-train {args[0]}")
+    return tyro.cli(Command, args=args)  # type: ignore[arg-type]
+
+
 def main(args: list[str] | None = None) -> None:
     """Console-script entry point (``tgmp-train``).
 
     Args:
         args: Command-line arguments (``sys.argv[1:]`` when None).
     """
+    import sys
+
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    run(tyro.cli(Command, args=args))  # type: ignore[arg-type]
+    run(parse(sys.argv[1:] if args is None else args))
 
 
 if __name__ == "__main__":

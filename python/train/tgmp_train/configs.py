@@ -25,7 +25,7 @@ from tgmp_train.algorithms.amp import AMPConfig
 from tgmp_train.algorithms.constraints import ArmBalanceConstraint, CoMConstraint
 from tgmp_train.algorithms.ppo import PPOConfig
 from tgmp_train.envs.config import EnvConfig
-from tgmp_train.runners.on_policy import PolicyConfig, RewardWeights, RunnerConfig
+from tgmp_train.runners.on_policy import PolicyConfig, RewardWeights, RunnerConfig, runs_root
 
 Method = Literal["baseline-rl", "amp", "ours", "ours-no-cvae", "ours-no-condition", "ours-no-foothold"]
 ExpertKind = Literal["none", "decoder", "dataset"]
@@ -79,7 +79,7 @@ class TrainPolicyConfig:
     """Discriminator training."""
     rewards: RewardWeights = field(default_factory=RewardWeights)
     """Reward-group weights w1..w4 (the method may zero the foothold weight)."""
-    runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(log_dir=Path("runs/policy")))
+    runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(log_dir=runs_root() / "policy"))
     """Loop, logging and checkpoints."""
 
     @property
@@ -114,7 +114,7 @@ class TrainExpertConfig:
     """Discriminator training (standard discriminator: one terrain)."""
     rewards: RewardWeights = field(default_factory=RewardWeights)
     """Reward-group weights."""
-    runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(log_dir=Path("runs/expert")))
+    runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(log_dir=runs_root() / "expert"))
     """Loop, logging and checkpoints."""
 
 

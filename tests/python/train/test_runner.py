@@ -7,6 +7,8 @@ robot's, is what is checked here. The real Kuavo environment is exercised in tes
 
 from __future__ import annotations
 
+import json
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +122,43 @@ def test_checkpoint_resume_restores_networks_and_iteration(tmp_path: Path) -> No
     assert resumed.ppo.learning_rate == runner.ppo.learning_rate
     resumed.learn(1)
     assert resumed.iteration == 3 and (tmp_path / "b" / "run" / "model_3.pt").exists()
+
+
+def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(tmp_path: Path) -> None:
+    runner = _runner(tmp_path, keep_checkpoints=2)
+    runner.learn(6)
+    run_dir = tmp_path / "run"
+    assert sorted(p.name for p in run_dir.glob("model_*.pt")) == ["model_4.pt", "model_6.pt"]
+    manifest = json.loads((run_dir / "manifest.json").read_text())
+    assert manifest["checkpoint"] == "model_6.pt" and manifest["iteration"] == 6
+    assert manifest["env_steps"] == 6 * SMALL_PPO.num_steps_per_env * 8 == runner.env_steps
+    assert manifest["wall_time_s"] > 0.0 and "perf/steps_per_second" in manifest["metrics"]
+    resumed = _runner(tmp_path / "b", resume=run_dir, max_iterations=7)
+    assert (resumed.iteration, resumed.env_steps) == (6, runner.env_steps)
+    assert resumed.wall_time == pytest.approx(runner.wall_time)
+    resumed.learn()
+    assert resumed.iteration == 7, "a resumed run stops at the same total of iterations"
+
+
+def test_a_directory_without_checkpoints_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="holds no model_"):
+        _runner(tmp_path, resume=tmp_path)
+
+
+class _Payload:
+    def __reduce__(self):
+        return (print, ("this checkpoint ran code",))
+
+
+def test_a_checkpoint_that_would_run_code_is_refused(tmp_path: Path) -> None:
+    runner = _runner(tmp_path)
+    runner.learn(2)
+    checkpoint = tmp_path / "run" / "model_2.pt"
+    state = torch.load(checkpoint, weights_only=True)
+    state["payload"] = _Payload()
+    torch.save(state, checkpoint)
+    with pytest.raises(pickle.UnpicklingError, match="Weights only load failed"):
+        _runner(tmp_path / "b", resume=checkpoint)
 
 
 class _NaNEnv(LinearTrackingEnv):

@@ -158,6 +158,14 @@ class KuavoVecEnv:
             },
         }
 
+    def state_dict(self) -> dict:
+        """The environment's curriculum and random streams (:meth:`KuavoEnv.state_dict`)."""
+        return self.env.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restores :meth:`state_dict`."""
+        self.env.load_state_dict(state)
+
     def terrain_of(self, index: int) -> tuple[str, dict, int]:
         """The terrain robot ``index`` is on now (training grid).
 

@@ -18,13 +18,17 @@ second.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import random
+import subprocess
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -69,22 +73,61 @@ class RewardWeights:
     """Weight of the runner-side constraint terms (privileged experts' CoM / arm balance)."""
 
 
+def runs_root() -> Path:
+    """Where training runs live: ``$TGMP_RUNS``, else ``~/.cache/tgmp/runs`` (outside any checkout)."""
+    root = os.environ.get("TGMP_RUNS")
+    return Path(root) if root else Path.home() / ".cache" / "tgmp" / "runs"
+
+
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    """The checkpoint ``model_<iteration>.pt`` with the highest iteration in ``run_dir``, or None."""
+    found = []
+    for path in run_dir.glob("model_*.pt"):
+        suffix = path.stem.removeprefix("model_")
+        if suffix.isdigit():
+            found.append((int(suffix), path))
+    return max(found)[1] if found else None
+
+
+def git_commit() -> str:
+    """The commit of the checkout this package runs from (``unknown`` outside a git checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip()
+
+
 @dataclass
 class RunnerConfig:
     """The training loop around the update rules."""
 
     max_iterations: int = 1500
-    """PPO iterations to run (each collects num_steps_per_env x num_envs transitions)."""
-    save_interval: int = 100
-    """Iterations between checkpoints (the last iteration is always saved)."""
-    log_dir: Path = Path("runs/policy")
-    """Directory of the TensorBoard events and the checkpoints ``model_<iteration>.pt``."""
+    """PPO iterations to run (each collects num_steps_per_env x num_envs transitions); a resumed
+    run counts the iterations already done, so it stops at the same total."""
+    save_interval: int = 50
+    """Iterations between checkpoints (the last iteration is always saved): a run killed at any
+    moment loses at most this many iterations."""
+    keep_checkpoints: int = 3
+    """Newest checkpoints kept in the run directory (older ones are deleted; 0 keeps all)."""
+    log_dir: Path = field(default_factory=lambda: runs_root() / "policy")
+    """Directory of the TensorBoard events, the checkpoints ``model_<iteration>.pt`` and
+    ``manifest.json`` (default ``$TGMP_RUNS/policy``, see :func:`runs_root`)."""
     seed: int = 0
     """Seed of Python's and torch's generators (the environment takes its own seed)."""
     device: str = "cpu"
     """Torch device of the networks (``cpu``, ``cuda``)."""
     resume: Path | None = None
-    """Checkpoint to resume from (networks, optimisers, learning rate, iteration)."""
+    """Checkpoint to resume from, or a run directory to resume from its newest checkpoint
+    (networks, normalisers, optimisers, discriminator, learning rate, iteration, environment
+    curriculum and random streams, env steps and wall time)."""
     progress: bool = True
     """Show a tqdm progress bar."""
     torch_threads: int = 0
@@ -239,7 +282,12 @@ class OnPolicyRunner:
             critic_hidden_dims=policy.critic_hidden_dims,
             init_noise_std=policy.init_noise_std,
         ).to(self.device)
-        self.ppo = PPO(self.actor_critic, ppo, self.generator)
+        mirrors = None
+        if ppo.symmetry:
+            from tgmp_train.algorithms.symmetry import kuavo_mirrors
+
+            mirrors = kuavo_mirrors()
+        self.ppo = PPO(self.actor_critic, ppo, self.generator, mirrors)
         self.amp = amp
         if amp is not None:
             amp.disc.to(self.device)
@@ -255,10 +303,20 @@ class OnPolicyRunner:
             self.device,
         )
         self.iteration = 0
+        self.env_steps = 0
+        self.wall_time = 0.0
         self.history: list[dict[str, float]] = []
+        self.manifest_config: dict[str, Any] = {}
+        """The run's whole configuration, written into ``manifest.json`` (set by the builder)."""
         self._writer: SummaryWriter | None = None
         if runner.resume is not None:
-            self.load(runner.resume)
+            resume = runner.resume
+            if resume.is_dir():
+                found = latest_checkpoint(resume)
+                if found is None:
+                    raise FileNotFoundError(f"--resume {resume}: the directory holds no model_<iteration>.pt")
+                resume = found
+            self.load(resume)
 
     def _to_device(self, obs: Observations) -> Observations:
         return Observations(
@@ -336,8 +394,8 @@ class OnPolicyRunner:
         """Runs training iterations, logging each and saving checkpoints.
 
         Args:
-            num_iterations: Iterations to run from the current one; ``RunnerConfig.max_iterations``
-                when None.
+            num_iterations: Iterations to run from the current one; when None, up to
+                ``RunnerConfig.max_iterations`` in all (a resumed run continues to the same total).
 
         Returns:
             The logged statistics of every iteration run by this call, in order.
@@ -345,7 +403,7 @@ class OnPolicyRunner:
         Raises:
             NonFiniteError: An observation, reward term, loss or gradient went NaN/inf.
         """
-        total = self.cfg.max_iterations if num_iterations is None else num_iterations
+        total = max(0, self.cfg.max_iterations - self.iteration) if num_iterations is None else num_iterations
         if self.cfg.tensorboard and self._writer is None:
             self._writer = SummaryWriter(log_dir=str(self.cfg.log_dir))
         obs = self._to_device(self.env.reset())
@@ -369,13 +427,17 @@ class OnPolicyRunner:
             stats["perf/collection_time"] = t1 - t0
             stats["perf/learn_time"] = t2 - t1
             self.iteration = it + 1
+            self.env_steps += steps
+            self.wall_time += t2 - t0
             stats["iteration"] = float(self.iteration)
+            stats["perf/env_steps"] = float(self.env_steps)
+            stats["perf/wall_time"] = self.wall_time
             run.append(stats)
             self.history.append(stats)
             if self._writer is not None:
                 for key, value in stats.items():
                     if key != "iteration":
-                        self._writer.add_scalar(key, value, self.iteration)
+                        self._writer.add_scalar(key, value, self.env_steps)
             postfix = {"sps": f"{stats['perf/steps_per_second']:.0f}"}
             if "episode/length" in stats:
                 postfix["ep_len"] = f"{stats['episode/length']:.0f}"
@@ -393,14 +455,21 @@ class OnPolicyRunner:
             self._writer = None
 
     def save(self, path: Path) -> None:
-        """Writes a checkpoint.
+        """Writes a checkpoint, then ``manifest.json`` beside it, and prunes old checkpoints.
+
+        The checkpoint is written to a temporary name and renamed, so a kill during the write
+        leaves the previous checkpoints intact.
 
         Args:
             path: Destination ``.pt`` file (parent directories are created).
         """
         path.parent.mkdir(parents=True, exist_ok=True)
+        env_state = getattr(self.env, "state_dict", None)
         state = {
             "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "wall_time": self.wall_time,
+            "env": env_state() if env_state is not None else {},
             "actor_critic": self.actor_critic.state_dict(),
             "optimizer": self.ppo.optimizer.state_dict(),
             "learning_rate": self.ppo.learning_rate,
@@ -413,10 +482,47 @@ class OnPolicyRunner:
         if self.amp is not None:
             state["discriminator"] = self.amp.disc.state_dict()
             state["disc_optimizer"] = self.amp.optimizer.state_dict()
-        torch.save(state, path)
+        partial = path.with_name(path.name + ".partial")
+        torch.save(state, partial)
+        partial.replace(path)
+        self._write_manifest(path)
+        self._prune(path.parent)
+
+    def _write_manifest(self, checkpoint: Path) -> None:
+        last = self.history[-1] if self.history else {}
+        manifest = {
+            "checkpoint": checkpoint.name,
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "wall_time_s": self.wall_time,
+            "git_commit": git_commit(),
+            "num_envs": self.env.num_envs,
+            "metrics": {k: v for k, v in last.items() if math.isfinite(v)},
+            "config": self.manifest_config,
+        }
+        target = checkpoint.parent / "manifest.json"
+        partial = target.with_name(target.name + ".partial")
+        partial.write_text(json.dumps(manifest, indent=2, default=str) + "\n")
+        partial.replace(target)
+
+    def _prune(self, run_dir: Path) -> None:
+        keep = self.cfg.keep_checkpoints
+        if keep <= 0:
+            return
+        found = sorted(
+            (int(p.stem.removeprefix("model_")), p)
+            for p in run_dir.glob("model_*.pt")
+            if p.stem.removeprefix("model_").isdigit()
+        )
+        for _, old in found[:-keep]:
+            old.unlink()
 
     def load(self, path: Path) -> None:
-        """Restores a checkpoint written by :meth:`save` (networks, optimisers, iteration).
+        """Restores a checkpoint written by :meth:`save` (networks, optimisers, iteration, steps,
+        wall time, and the environment's curriculum and random streams).
+
+        Only tensors and plain containers are read (``weights_only``): a checkpoint that would
+        run code is refused.
 
         Args:
             path: The ``.pt`` file.
@@ -425,14 +531,19 @@ class OnPolicyRunner:
             FileNotFoundError: No such file.
             KeyError: The checkpoint lacks the discriminator this runner trains.
         """
-        state = torch.load(path, map_location=self.device, weights_only=False)
+        state = torch.load(path, map_location=self.device, weights_only=True)
         self.actor_critic.load_state_dict(state["actor_critic"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.learning_rate = float(state["learning_rate"])
         for group in self.ppo.optimizer.param_groups:
             group["lr"] = self.ppo.learning_rate
         self.iteration = int(state["iteration"])
-        torch.set_rng_state(state["torch_rng"])
+        self.env_steps = int(state.get("env_steps", 0))
+        self.wall_time = float(state.get("wall_time", 0.0))
+        load_env = getattr(self.env, "load_state_dict", None)
+        if load_env is not None and state.get("env"):
+            load_env(state["env"])
+        torch.set_rng_state(state["torch_rng"].cpu())
         self.generator.set_state(state["generator"])
         if self.amp is not None:
             if "discriminator" not in state:

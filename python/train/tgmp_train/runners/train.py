@@ -95,7 +95,9 @@ def build_policy_runner(cfg: TrainPolicyConfig, make_env: EnvFactory | None = No
         )
         amp = AMP(disc, source, cfg.amp)
     env = (make_env or _kuavo_factory(cfg.env, device))(weights)
-    return OnPolicyRunner(env, cfg.policy, cfg.ppo, weights, cfg.runner, amp)
+    runner = OnPolicyRunner(env, cfg.policy, cfg.ppo, weights, cfg.runner, amp)
+    runner.manifest_config = dataclasses.asdict(cfg)
+    return runner
 
 
 def expert_state_rewards(cfg: TrainExpertConfig) -> dict[str, StateReward]:
@@ -131,7 +133,9 @@ def build_expert_runner(
         source = experts.motion_source(cfg.motions, env.step_dt, cfg.runner.device, cfg.runner.seed)
     disc = Discriminator(EXPERT_STATE_DIM, hidden_dims=cfg.amp.hidden_dims, conditioned=False)
     amp = AMP(disc, source, cfg.amp)
-    return OnPolicyRunner(env, cfg.policy, cfg.ppo, cfg.rewards, cfg.runner, amp, expert_state_rewards(cfg))
+    runner = OnPolicyRunner(env, cfg.policy, cfg.ppo, cfg.rewards, cfg.runner, amp, expert_state_rewards(cfg))
+    runner.manifest_config = dataclasses.asdict(cfg)
+    return runner
 
 
 def load_actor_critic(path: Path, device: str = "cpu") -> tuple[ActorCritic, dict]:
@@ -144,7 +148,7 @@ def load_actor_critic(path: Path, device: str = "cpu") -> tuple[ActorCritic, dic
     Returns:
         The networks (eval mode) and the whole checkpoint dict.
     """
-    state = torch.load(path, map_location=device, weights_only=False)
+    state = torch.load(path, map_location=device, weights_only=True)
     weights = state["actor_critic"]
     hidden = [w.shape[0] for k, w in weights.items() if k.startswith("actor.net.") and k.endswith(".weight")]
     critic = [w.shape[0] for k, w in weights.items() if k.startswith("critic.") and k.endswith(".weight")]
