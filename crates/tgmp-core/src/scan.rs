@@ -1,4 +1,4 @@
-//! The yaw-aligned height scan of CONTRACTS section 2.
+//! The yaw-aligned height scan of the policy's observation (docs/specification.md, section 2).
 //!
 //! A [`ScanPattern`] is a grid of points fixed in the base's yaw frame: 9 along x (forward) by
 //! 7 along y (left), 0.1 m apart, from `offset = (-0.1, -0.3)` to `offset + size = (0.7, 0.3)`.
@@ -6,9 +6,10 @@
 //! elevation map ([`ScanPattern::world_xy`]).
 //!
 //! A [`HeightScanner`] casts one ray per point straight down onto a [`Terrain`]. Each ray starts
-//! `clip.1` above the base (default 1.0 m), at `base_z + clip.1`, and runs for
+//! `clip.1` above the base (default 0.5 m), at `base_z + clip.1`, and runs for
 //! `clip.1 - clip.0` metres; the value is `surface_z - base_z` clipped to `[clip.0, clip.1]`
-//! (default `[-2.0, 1.0]` m). So:
+//! (default `[-1.5, 0.5]` m, the observation's clip, so a scan written to a dataset and the scan
+//! the policy sees are the same numbers). So:
 //! * a surface above the ray start (a wall taller than `clip.1` over the base), where the ray
 //!   starts inside a solid, reads `clip.1`;
 //! * a stage top above the base but below `clip.1` reads its true height;
@@ -26,8 +27,10 @@ pub const DEFAULT_SIZE: [f64; 2] = [0.8, 0.6];
 pub const DEFAULT_RESOLUTION: f64 = 0.1;
 /// Default position of the first point `(x, y)` in the base yaw frame, metres.
 pub const DEFAULT_OFFSET: [f64; 2] = [-0.1, -0.3];
-/// Default clip range of scan values `(min, max)`, metres relative to the base height.
-pub const DEFAULT_CLIP: [f64; 2] = [-2.0, 1.0];
+/// Default clip range of scan values `(min, max)`, metres relative to the base height: the
+/// observation's height-scan clip, one definition for the environment, the datasets and the
+/// runtime.
+pub const DEFAULT_CLIP: [f64; 2] = crate::obs::DEFAULT_HEIGHT_SCAN_CLIP;
 
 /// Largest number of points along one axis (guards against a tiny resolution).
 const MAX_POINTS_PER_AXIS: usize = 1024;

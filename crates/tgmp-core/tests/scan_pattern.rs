@@ -118,7 +118,7 @@ fn a_stage_ahead_reads_its_height_and_gaps_read_the_clip_minimum() {
 
 #[test]
 fn walls_above_the_ray_start_read_the_clip_maximum() {
-    // A 5 m wall from x = 0.35: the rays start inside it (1 m above the base).
+    // A 5 m wall from x = 0.35: the rays start inside it (DEFAULT_CLIP[1] above the base).
     let wall = ([1.175, 0.0, 2.5], [0.825, 5.0, 2.5]);
     let t = terrain(&[slab(-5.0, 5.0, -5.0, 5.0, 0.0), wall]);
     let values = scan_one(&t, [0.0, 0.0, 0.85], 0.0);

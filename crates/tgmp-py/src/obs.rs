@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use tgmp_core::obs::{
+    base,
     COMMAND_DIM, DEFAULT_ANG_VEL_SCALE, DEFAULT_COMMAND_SCALE, DEFAULT_HEIGHT_SCAN_CLIP,
     DEFAULT_JOINT_POS_SCALE, DEFAULT_JOINT_VEL_SCALE, DEFAULT_OBS_CLIP,
     ExpertStateBuilder as CoreExpert, FrameInputs, NUM_ACTIONS, ObsConfig, ObsError,
@@ -318,7 +319,52 @@ impl ExpertStateBuilder {
     }
 }
 
+/// `base_frame(base_quat (N, 4), lin_vel_world (N, 3))` -> `(projected_gravity (N, 3), yaw (N,),
+/// lin_vel_base (N, 3))`: tgmp-core's base-frame functions, as the runtime computes them.
+#[pyfunction]
+#[pyo3(signature = (base_quat, lin_vel_world))]
+fn base_frame<'py>(
+    py: Python<'py>,
+    base_quat: &Bound<'py, PyAny>,
+    lin_vel_world: &Bound<'py, PyAny>,
+) -> PyResult<(
+    Bound<'py, PyArrayDyn<f64>>,
+    Bound<'py, PyArrayDyn<f64>>,
+    Bound<'py, PyArrayDyn<f64>>,
+)> {
+    let quat = FloatArray::extract(base_quat, "base_quat")?;
+    quat.expect_shape(&[None, Some(4)], "(N, 4)")?;
+    quat.expect_finite()?;
+    let n = quat.shape()[0];
+    let vel = matrix(lin_vel_world, "lin_vel_world", n, 3)?;
+    let (qv, vv) = (quat.values(), vel.values());
+    if let Some(row) = qv
+        .chunks_exact(4)
+        .position(|q| q.iter().map(|x| x * x).sum::<f64>() < 1e-12)
+    {
+        return Err(PyValueError::new_err(format!(
+            "base_quat row {row} has zero norm: it is no orientation"
+        )));
+    }
+    let mut gravity = vec![0.0; n * 3];
+    let mut yaw = vec![0.0; n];
+    let mut lin = vec![0.0; n * 3];
+    for (i, (q, v)) in qv.chunks_exact(4).zip(vv.chunks_exact(3)).enumerate() {
+        let q: &[f64; 4] = q.try_into().expect("chunks of 4");
+        let v: &[f64; 3] = v.try_into().expect("chunks of 3");
+        gravity[i * 3..i * 3 + 3].copy_from_slice(&base::projected_gravity(q));
+        yaw[i] = base::yaw(q);
+        lin[i * 3..i * 3 + 3].copy_from_slice(&base::world_to_base(q, v));
+    }
+    Ok((
+        to_numpy(py, gravity, &[n, 3])?,
+        to_numpy(py, yaw, &[n])?,
+        to_numpy(py, lin, &[n, 3])?,
+    ))
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(base_frame, m)?)?;
     m.add_class::<ObservationBuilder>()?;
     m.add_class::<ExpertStateBuilder>()?;
     Ok(())

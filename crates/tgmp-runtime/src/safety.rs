@@ -25,24 +25,8 @@ pub fn operator_is_finite(c: &OperatorCommand) -> bool {
     c.velocity.iter().all(|x| x.is_finite())
 }
 
-/// Gravity's direction `(0, 0, -1)` expressed in the base frame, for a base orientation
-/// quaternion `(w, x, y, z)` (normalised here).
-pub fn projected_gravity(quat: &[f64; 4]) -> [f64; 3] {
-    let n = quat.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let [w, x, y, z] = quat.map(|v| v / n);
-    // Third row of R (world <- base), negated: R^T * (0, 0, -1).
-    [
-        -2.0 * (x * z - w * y),
-        -2.0 * (y * z + w * x),
-        -(1.0 - 2.0 * (x * x + y * y)),
-    ]
-}
-
-/// Angle between the base's z axis and the world's z axis, rad.
-pub fn tilt(quat: &[f64; 4]) -> f64 {
-    let g = projected_gravity(quat);
-    (-g[2]).clamp(-1.0, 1.0).acos()
-}
+/// The base-frame functions of tgmp-core, which the training environment uses too.
+pub use tgmp_core::obs::base::{projected_gravity, tilt};
 
 /// How many targets a clamp changed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -112,25 +96,6 @@ mod tests {
                 effort: 10.0,
             })
             .collect()
-    }
-
-    #[test]
-    fn projected_gravity_matches_rotation_matrices() {
-        assert_eq!(projected_gravity(&[1.0, 0.0, 0.0, 0.0]), [0.0, 0.0, -1.0]);
-        // Pitched forward by +a about y: gravity in the base frame is (sin a, 0, -cos a).
-        let a: f64 = 0.3;
-        let q = [(a / 2.0).cos(), 0.0, (a / 2.0).sin(), 0.0];
-        let g = projected_gravity(&q);
-        assert!(
-            (g[0] - a.sin()).abs() < 1e-12 && g[1].abs() < 1e-12 && (g[2] + a.cos()).abs() < 1e-12
-        );
-        assert!((tilt(&q) - a).abs() < 1e-12);
-        // Yaw does not tilt; an unnormalised quaternion is normalised.
-        assert!(tilt(&[2.0, 0.0, 0.0, 2.0]).abs() < 1e-7);
-        // Rolled by b about x: gravity (0, -sin b, -cos b).
-        let b: f64 = -0.5;
-        let g = projected_gravity(&[(b / 2.0).cos(), (b / 2.0).sin(), 0.0, 0.0]);
-        assert!((g[1] + b.sin()).abs() < 1e-12 && (g[2] + b.cos()).abs() < 1e-12);
     }
 
     #[test]

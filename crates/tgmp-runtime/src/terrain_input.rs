@@ -126,11 +126,8 @@ impl TerrainInput {
     }
 }
 
-/// Heading of a base quaternion `(w, x, y, z)` about world z, rad.
-pub fn yaw_of(quat: &[f64; 4]) -> f64 {
-    let [w, x, y, z] = *quat;
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
-}
+/// Heading of a base quaternion about world z: tgmp-core's, which the training environment uses.
+pub use tgmp_core::obs::base::yaw as yaw_of;
 
 #[cfg(test)]
 mod tests {
@@ -218,9 +215,4 @@ mod tests {
         );
     }
 
-    #[test]
-    fn yaw_of_a_pure_heading() {
-        let a = 1.2f64;
-        assert!((yaw_of(&[(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()]) - a).abs() < 1e-12);
-    }
 }

@@ -228,3 +228,16 @@ def test_collect_command_writes_one_episode_per_motion(leju_csv: Path, tmp_path:
     flat = data.height_maps.reshape(-1, 63)
     np.testing.assert_allclose(flat, np.broadcast_to(flat[:, :1], flat.shape), atol=1e-6)
     assert ((flat > -1.0) & (flat < -0.6)).all()
+
+
+def test_kinematic_playback_scans_with_the_observation_clip() -> None:
+    """Datasets from motion playback and the policy's observation clip height maps the same way:
+    over a bottomless gap the scan reads the observation's lower clip, not a deeper one."""
+    assert tgmp.HeightScanner().clip == tuple(tgmp.HEIGHT_SCAN_CLIP)
+    # Two slabs with top at z = 0 and a bottomless gap between x = 0.15 and 0.45.
+    slabs = tgmp.Terrain.from_boxes(
+        np.array([[-2.425, 0.0, -0.5], [2.725, 0.0, -0.5]]), np.array([[2.575, 5.0, 0.5], [2.275, 5.0, 0.5]])
+    )
+    values = tgmp.HeightScanner().scan(slabs, np.array([[0.0, 0.0, 0.85]]), np.zeros(1))
+    assert values.min() == tgmp.HEIGHT_SCAN_CLIP[0]
+    assert values.max() == pytest.approx(-0.85)

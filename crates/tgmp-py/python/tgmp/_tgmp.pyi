@@ -135,6 +135,12 @@ class ObservationBuilder:
     def height_scan(self, raw: ArrayF, out: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float64]:
         """raw (N, 9, 7) or (N, 63) terrain z minus base z -> clipped, scaled (N, 63); into `out`."""
 
+def base_frame(
+    base_quat: ArrayF, lin_vel_world: ArrayF
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """base_quat (N, 4) (w, x, y, z), lin_vel_world (N, 3) -> projected gravity (N, 3), yaw (N,),
+    base-frame linear velocity (N, 3); each quaternion is normalised first (a zero one raises)."""
+
 class ExpertStateBuilder:
     """Expert states s_t = [q (26), qdot (26), p_ee (4 x 3, root frame)] of the Kuavo 4Pro."""
 
@@ -225,7 +231,7 @@ class HeightScanner:
         size: tuple[float, float] = (0.8, 0.6),
         resolution: float = 0.1,
         offset: tuple[float, float] = (-0.1, -0.3),
-        clip: tuple[float, float] = (-2.0, 1.0),
+        clip: tuple[float, float] = (-1.5, 0.5),
     ) -> None: ...
     @property
     def shape(self) -> tuple[int, int]: ...

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import tgmp
 import torch
 from mcap.reader import make_reader
 from mcap.well_known import MessageEncoding, SchemaEncoding
@@ -38,9 +39,9 @@ TOPIC = "/tgmp/expert/state_terrain"
 SCHEMA_NAME = "tgmp.ExpertStateTerrainStep"
 #: Version of the file layout, stored in the ``tgmp.dataset`` metadata record.
 DATASET_VERSION = "1"
-#: Height-map grid (x points, y points), CONTRACTS section 2.
-HEIGHT_MAP_SHAPE: tuple[int, int] = (9, 7)
-HEIGHT_MAP_LEN = HEIGHT_MAP_SHAPE[0] * HEIGHT_MAP_SHAPE[1]
+#: Height-map grid (x points, y points), tgmp ``SCAN_SHAPE``.
+HEIGHT_MAP_SHAPE: tuple[int, int] = tuple(tgmp.SCAN_SHAPE)  # type: ignore[assignment]
+HEIGHT_MAP_LEN = tgmp.SCAN_LEN
 _METADATA_NAME = "tgmp.dataset"
 
 #: JSON schema of one step message.

@@ -27,6 +27,7 @@ import mink
 import mujoco
 import numpy as np
 import numpy.typing as npt
+import tgmp
 from scipy.spatial.transform import Rotation
 
 from tgmp_train.data.bvh import BvhMotion
@@ -37,13 +38,8 @@ from tgmp_train.data.robot import RobotSpec
 
 FloatArray = npt.NDArray[np.float64]
 
-#: The default standing pose of the 26 policy joints (the contract's q0), radians.
-DEFAULT_STANCE: tuple[float, ...] = (
-    *(0.0, 0.0, -0.28, 0.62, -0.34, 0.0),
-    *(0.0, 0.0, -0.28, 0.62, -0.34, 0.0),
-    *(0.0, 0.1, 0.0, -0.3, 0.0, 0.0, 0.0),
-    *(0.0, -0.1, 0.0, -0.3, 0.0, 0.0, 0.0),
-)
+#: The default standing pose of the 26 policy joints (tgmp-core ``kuavo::DEFAULT_Q0``), radians.
+DEFAULT_STANCE: tuple[float, ...] = tuple(tgmp.DEFAULT_Q0)
 
 
 @dataclass(frozen=True)

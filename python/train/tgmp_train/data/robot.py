@@ -1,7 +1,7 @@
 """The robot as the motion code sees it: policy joints, their limits and the end-effector kinematics.
 
 Everything geometric comes from the project's URDF through the Rust core (``tgmp.RobotModel``); this
-module only selects the 26 policy joints (CONTRACTS section 1) and holds the arrays once.
+module only selects the 26 policy joints (tgmp ``POLICY_JOINTS``) and holds the arrays once.
 """
 
 from __future__ import annotations
@@ -16,19 +16,14 @@ import tgmp
 from tgmp_train.data.errors import WrongRobotError
 from tgmp_train.robot_assets import KUAVO_URDF
 
-#: The 26 policy joints in policy order (CONTRACTS section 1).
-POLICY_JOINT_NAMES: tuple[str, ...] = (
-    *(f"leg_l{i}_joint" for i in range(1, 7)),
-    *(f"leg_r{i}_joint" for i in range(1, 7)),
-    *(f"zarm_l{i}_joint" for i in range(1, 8)),
-    *(f"zarm_r{i}_joint" for i in range(1, 8)),
-)
+#: The 26 policy joints in policy order (tgmp-core ``kuavo::POLICY_JOINTS``).
+POLICY_JOINT_NAMES: tuple[str, ...] = tuple(tgmp.POLICY_JOINTS)
 #: Number of policy joints.
-NUM_JOINTS: int = len(POLICY_JOINT_NAMES)
-#: End effectors of the expert state, in state order (CONTRACTS section 1).
+NUM_JOINTS: int = tgmp.NUM_ACTIONS
+#: End effectors of the expert state, in state order (tgmp-core ``kuavo::END_EFFECTORS``).
 END_EFFECTOR_NAMES: tuple[str, ...] = ("left_sole", "right_sole", "left_hand", "right_hand")
 #: Size of the expert state ``s_t = [q (26), qdot (26), p_ee (4 x 3)]``.
-STATE_DIM: int = 2 * NUM_JOINTS + 3 * len(END_EFFECTOR_NAMES)
+STATE_DIM: int = tgmp.EXPERT_STATE_DIM
 
 
 def default_urdf_path() -> Path:

@@ -491,14 +491,13 @@ class KuavoEnv:
         r = lay.qpos_root
         self.base_pos = qpos[:, r : r + 3].copy()
         self.base_quat = qpos[:, r + 3 : r + 7].copy()
-        rot = _quat_to_matrix(self.base_quat)
-        self.base_rot = rot
         v = lay.qvel_root
-        lin_world = qvel[:, v : v + 3]
-        self.base_lin_vel = np.einsum("nji,nj->ni", rot, lin_world)
+        # The runtime's base-frame functions (tgmp-core): gravity and yaw from the normalised
+        # quaternion. MuJoCo's free-joint angular velocity is already in the base frame (the gyro's).
+        self.projected_gravity, self.base_yaw, self.base_lin_vel = tgmp.base_frame(
+            self.base_quat, np.ascontiguousarray(qvel[:, v : v + 3])
+        )
         self.base_ang_vel = qvel[:, v + 3 : v + 6].copy()
-        self.projected_gravity = -rot[:, 2, :]
-        self.base_yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
         self.q = qpos[:, lay.qpos_joints].copy()
         self.qd = qvel[:, lay.qvel_joints].copy()
         if advance:
@@ -775,19 +774,6 @@ class KuavoEnv:
 
     def _tensor(self, x: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(self.device)
-
-
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (w, x, y, z) -> (N, 3, 3) rotation matrices (body to world)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1),
-        ],
-        axis=1,
-    )
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:

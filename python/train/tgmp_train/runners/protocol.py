@@ -28,24 +28,25 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+import tgmp
 import torch
 
-#: Policy joints = action size (CONTRACTS section 1).
-NUM_ACTIONS: int = 26
+#: Policy joints = action size (tgmp-core ``obs::NUM_ACTIONS``; every size here is tgmp's).
+NUM_ACTIONS: int = tgmp.NUM_ACTIONS
 #: One actor frame o_t.
-ACTOR_FRAME_DIM: int = 84
+ACTOR_FRAME_DIM: int = tgmp.ACTOR_FRAME_DIM
 #: Frames in the actor history.
-HISTORY_LEN: int = 5
+HISTORY_LEN: int = tgmp.HISTORY_LEN
 #: The velocity command c_t.
-COMMAND_DIM: int = 3
+COMMAND_DIM: int = tgmp.COMMAND_DIM
 #: The actor's proprioceptive input [O_t, c_t].
-PROPRIO_DIM: int = HISTORY_LEN * ACTOR_FRAME_DIM + COMMAND_DIM
+PROPRIO_DIM: int = tgmp.PROPRIO_DIM
 #: Height-scan grid (x points, y points).
-SCAN_SHAPE: tuple[int, int] = (9, 7)
+SCAN_SHAPE: tuple[int, int] = tuple(tgmp.SCAN_SHAPE)  # type: ignore[assignment]
 #: Flattened height scan.
-SCAN_DIM: int = SCAN_SHAPE[0] * SCAN_SHAPE[1]
+SCAN_DIM: int = tgmp.SCAN_LEN
 #: Expert state s_t = [q, qdot, p_ee].
-EXPERT_STATE_DIM: int = 64
+EXPERT_STATE_DIM: int = tgmp.EXPERT_STATE_DIM
 
 #: Reward groups of the paper's total reward r = w1 r_task + w2 r_reg + w3 r_amp + w4 r_foothold.
 #: The environment computes and weights the first, second and fourth; the runner adds the style
@@ -157,7 +158,8 @@ class MotionPrior(Protocol):
     """The T-GMP decoder as the AMP expert source sees it.
 
     Attributes:
-        horizon: Frames T + 1 of each generated window (the states ``s_t .. s_{t+T}``).
+        horizon: States T in each generated window ``s_t .. s_{t+T-1}`` (the CVAE's
+            ``CVAEConfig.horizon``, the paper's T = 16).
     """
 
     horizon: int
@@ -169,6 +171,6 @@ class MotionPrior(Protocol):
             height_scan: One height scan per window, shape (B, 63).
 
         Returns:
-            Expert state windows ``s_t .. s_{t+T}``, shape (B, horizon, 64), unscaled.
+            Expert state windows ``s_t .. s_{t+T-1}``, shape (B, horizon, 64), unscaled.
         """
         ...
