@@ -1,6 +1,9 @@
-"""Training curves of a run directory: a PNG of chosen TensorBoard scalars and a printed summary.
+"""Training curves of one or more runs: a PNG of chosen TensorBoard scalars and a printed summary.
 
-``python -m tgmp_train.runners.curves --run-dir runs/policy --output curves.png``
+``python -m tgmp_train.runners.curves --run-dirs runs/a runs/b --labels A B --output curves.png``
+
+Several runs are drawn in the same panels against environment steps (the runner's TensorBoard step),
+so an A/B comparison reads at equal samples.
 """
 
 from __future__ import annotations
@@ -28,8 +31,10 @@ DEFAULT_TAGS: tuple[str, ...] = (
 class CurvesConfig:
     """Which run to plot and where."""
 
-    run_dir: Path
-    """Directory holding the TensorBoard events of a training run."""
+    run_dirs: tuple[Path, ...]
+    """Directories holding the TensorBoard events of training runs, one curve each."""
+    labels: tuple[str, ...] = ()
+    """Legend label of each run (the directory names when empty)."""
     output: Path = Path("curves.png")
     """Destination PNG."""
     tags: tuple[str, ...] = DEFAULT_TAGS
@@ -46,7 +51,7 @@ def read_scalars(run_dir: Path, tags: tuple[str, ...]) -> dict[str, tuple[np.nda
         tags: Scalar names.
 
     Returns:
-        For each tag present: (iterations, values), shape (K,) each.
+        For each tag present: (steps, values), shape (K,) each.
     """
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -75,17 +80,28 @@ def plot(cfg: CurvesConfig) -> dict[str, tuple[float, float]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = read_scalars(cfg.run_dir, cfg.tags)
-    fig, axes = plt.subplots(1, max(len(data), 1), figsize=(4 * max(len(data), 1), 3.2), squeeze=False)
+    labels = cfg.labels or tuple(d.name for d in cfg.run_dirs)
+    if len(labels) != len(cfg.run_dirs):
+        raise ValueError(f"{len(labels)} labels for {len(cfg.run_dirs)} runs")
+    runs = [read_scalars(d, cfg.tags) for d in cfg.run_dirs]
+    tags = [t for t in cfg.tags if any(t in run for run in runs)]
+    cols = max(len(tags), 1)
+    fig, axes = plt.subplots(1, cols, figsize=(4 * cols, 3.2), squeeze=False)
     summary = {}
-    for ax, (tag, (steps, values)) in zip(axes[0], data.items(), strict=False):
-        width = max(1, min(cfg.smooth, len(values)))
-        smooth = np.convolve(values, np.ones(width) / width, mode="valid")
-        ax.plot(steps, values, alpha=0.3)
-        ax.plot(steps[width - 1 :], smooth)
-        ax.set_title(tag)
-        ax.set_xlabel("iteration")
-        summary[tag] = (float(smooth[0]), float(smooth[-1]))
+    for ax, tag in zip(axes[0], tags, strict=False):
+        for label, run in zip(labels, runs, strict=True):
+            if tag not in run:
+                continue
+            steps, values = run[tag]
+            width = max(1, min(cfg.smooth, len(values)))
+            smooth = np.convolve(values, np.ones(width) / width, mode="valid")
+            (line,) = ax.plot(steps[width - 1 :], smooth, label=label)
+            ax.plot(steps, values, alpha=0.25, color=line.get_color())
+            summary[f"{label}: {tag}"] = (float(smooth[0]), float(smooth[-1]))
+        ax.set_title(tag, fontsize=9)
+        ax.set_xlabel("env steps")
+    if len(runs) > 1:
+        axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     cfg.output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(cfg.output, dpi=110)

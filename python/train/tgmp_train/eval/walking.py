@@ -1,0 +1,187 @@
+"""The flat-ground walking milestone: does a policy stay up and track the commands a walker must?
+
+Five fixed commands, each run on its own batch of randomised robots of one environment (domain
+randomisation on, pushes off, observation noise on, as the policy was trained) for the whole trial:
+
+| command | [v_x, v_y, w_z] | pass when |
+|---|---|---|
+| forward | [0.5, 0, 0] | mean abs(v_x - 0.5) <= 0.1 m/s and mean abs(v_y) <= 0.1 m/s |
+| backward | [-0.3, 0, 0] | mean abs(v_x + 0.3) <= 0.1 m/s and mean abs(v_y) <= 0.1 m/s |
+| turn left / right | [0, 0, +-0.5] | mean abs(w_z -+ 0.5) <= 0.15 rad/s |
+| stand | [0, 0, 0] | base drifts at most 0.2 m in the first 10 s |
+
+and for every command at least 95 % of the trials stay up for the whole trial (20 s). Velocities
+are base-frame, averaged over each surviving trial after a settling time (2 s). Run:
+
+    python -m tgmp_train.eval.walking --policy runs/walk/model_500.pt --trials 64
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import tyro
+
+from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.eval.policies import load_policy
+
+#: The milestone's commands, by name.
+COMMANDS: dict[str, tuple[float, float, float]] = {
+    "forward": (0.5, 0.0, 0.0),
+    "backward": (-0.3, 0.0, 0.0),
+    "turn_left": (0.0, 0.0, 0.5),
+    "turn_right": (0.0, 0.0, -0.5),
+    "stand": (0.0, 0.0, 0.0),
+}
+
+
+@dataclass
+class WalkingEvalConfig:
+    """Which policy, how many trials, and the milestone's thresholds."""
+
+    policy: Path
+    """A training checkpoint (``model_<iteration>.pt``) or an exported ONNX policy."""
+    trials: int = 64
+    """Robots per command."""
+    duration: float = 20.0
+    """Seconds each trial must stay up."""
+    settle: float = 2.0
+    """Seconds from the start that the tracking averages skip."""
+    stand_window: float = 10.0
+    """Seconds over which the standing drift is measured."""
+    min_survival: float = 0.95
+    """Fraction of trials per command that must stay up."""
+    lin_vel_tolerance: float = 0.1
+    """Largest mean abs(v_x - v_x^cmd) and mean abs(v_y), m/s."""
+    yaw_rate_tolerance: float = 0.15
+    """Largest mean abs(w_z - w_z^cmd), rad/s."""
+    max_stand_drift: float = 0.2
+    """Largest base displacement on a zero command, m."""
+    seed: int = 1
+    """Seed of the environment (randomisation and noise)."""
+    threads: int = 2
+    """Physics threads."""
+    output: Path | None = None
+    """Optional JSON file for the result."""
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=64))
+    """Environment (its terrain becomes flat, its pushes off, its episode the trial duration)."""
+
+
+@dataclass
+class CommandResult:
+    """One command's figures (velocities averaged over surviving trials)."""
+
+    survival: float
+    lin_vel_x_error: float
+    lin_vel_y: float
+    yaw_rate_error: float
+    drift: float
+    passed: bool
+
+
+def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
+    env = copy.deepcopy(cfg.env)
+    env.num_envs = cfg.trials * len(COMMANDS)
+    env.seed = cfg.seed
+    env.sim.nthread = cfg.threads
+    env.terrain.kinds = ("flat",)
+    env.terrain.curriculum = False
+    env.domain_rand.push_interval = 0.0
+    env.commands.resample_time = 1e9
+    env.termination.episode_length = cfg.duration + 1.0
+    return env
+
+
+def _start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every robot at rest at q0 on its spawn point, facing +x."""
+    n = env.num_envs
+    base = np.zeros((n, 3))
+    base[:, :2] = env.spawn_xy
+    base[:, 2] = env.base_pos[:, 2]
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    return base, quat, np.tile(env.q0, (n, 1))
+
+
+def evaluate(cfg: WalkingEvalConfig) -> dict[str, CommandResult]:
+    """Runs every command of the milestone, each on its own `cfg.trials` robots of one environment.
+
+    Args:
+        cfg: The evaluation settings.
+
+    Returns:
+        The figures per command name.
+    """
+    policy = load_policy(cfg.policy)
+    env = KuavoEnv(_env_config(cfg))
+    group = np.repeat(np.arange(len(COMMANDS)), cfg.trials)
+    cmd = np.asarray(list(COMMANDS.values()), dtype=np.float64)[group]
+    env.commands[:] = cmd
+    obs = env.place(np.arange(env.num_envs), *_start_poses(env))
+    steps = int(round(cfg.duration / env.dt))
+    settle = int(round(cfg.settle / env.dt))
+    alive = np.ones(env.num_envs, dtype=bool)
+    start_xy = env.base_pos[:, :2].copy()
+    drift = np.zeros(env.num_envs)
+    sums = np.zeros((env.num_envs, 3))
+    for k in range(steps):
+        with torch.no_grad():
+            actions = policy(obs.proprio, obs.height_scan)
+        obs, _, terminated, _, _ = env.step(actions)
+        alive &= ~terminated.numpy()
+        env.commands[:] = cmd
+        if k * env.dt < cfg.stand_window:
+            drift = np.where(alive, np.linalg.norm(env.base_pos[:, :2] - start_xy, axis=1), drift)
+        if k >= settle:
+            sums += np.stack([env.base_lin_vel[:, 0], env.base_lin_vel[:, 1], env.base_ang_vel[:, 2]], axis=1)
+    env.close()
+    mean = sums / max(steps - settle, 1)
+    results = {}
+    for g, (name, command) in enumerate(COMMANDS.items()):
+        ids = np.flatnonzero((group == g) & alive)
+        survival = ids.size / cfg.trials
+        if ids.size:
+            x_err = float(np.mean(np.abs(mean[ids, 0] - command[0])))
+            y_abs = float(np.mean(np.abs(mean[ids, 1])))
+            yaw_err = float(np.mean(np.abs(mean[ids, 2] - command[2])))
+            stand_drift = float(np.max(drift[ids]))
+        else:
+            x_err = y_abs = yaw_err = stand_drift = float("nan")
+        passed = survival >= cfg.min_survival
+        if name == "stand":
+            passed = passed and stand_drift <= cfg.max_stand_drift
+        elif command[2] != 0.0:
+            passed = passed and yaw_err <= cfg.yaw_rate_tolerance
+        else:
+            passed = passed and x_err <= cfg.lin_vel_tolerance and y_abs <= cfg.lin_vel_tolerance
+        results[name] = CommandResult(survival, x_err, y_abs, yaw_err, stand_drift, bool(passed))
+    return results
+
+
+def main() -> None:
+    """Command-line entry point: prints one line per command and the verdict."""
+    cfg = tyro.cli(WalkingEvalConfig)
+    results = evaluate(cfg)
+    for name, r in results.items():
+        print(
+            f"{name:10s} up {r.survival:6.1%}  |vx-cmd| {r.lin_vel_x_error:.3f}  |vy| {r.lin_vel_y:.3f}  "
+            f"|wz-cmd| {r.yaw_rate_error:.3f}  drift {r.drift:.3f} m  {'pass' if r.passed else 'FAIL'}"
+        )
+    verdict = all(r.passed for r in results.values())
+    print("milestone:", "passed" if verdict else "not passed")
+    if cfg.output is not None:
+        cfg.output.parent.mkdir(parents=True, exist_ok=True)
+        payload = {
+            "policy": str(cfg.policy),
+            "passed": verdict,
+            "commands": {k: asdict(v) for k, v in results.items()},
+        }
+        cfg.output.write_text(json.dumps(payload, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
