@@ -50,6 +50,15 @@ pub const NUM_MOTORS: usize = 28;
 /// One actor frame `o_t`: base angular velocity (3), projected gravity (3), `q - q0`,
 /// `qdot` and the previous action (26 each).
 pub const ACTOR_FRAME_DIM: usize = 3 + 3 + 3 * NUM_ACTIONS;
+/// Names and sizes of the terms of one actor frame, in frame order (the policy contract's
+/// `observation.frame` lists them with their scales).
+pub const FRAME_TERMS: [(&str, usize); 5] = [
+    ("base_ang_vel", 3),
+    ("projected_gravity", 3),
+    ("joint_pos", NUM_ACTIONS),
+    ("joint_vel", NUM_ACTIONS),
+    ("last_action", NUM_ACTIONS),
+];
 /// Frames in the actor's history `O_t`, oldest first.
 pub const HISTORY_LEN: usize = 5;
 /// The flattened history `O_t`.
@@ -130,6 +139,17 @@ pub const PRIVILEGED_CLIP: f64 = 100.0;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_terms_cover_the_frame_in_offset_order() {
+        let offsets = frame_offsets();
+        let mut start = 0;
+        for (k, (_, size)) in FRAME_TERMS.iter().enumerate() {
+            assert_eq!(offsets[k], start, "term {k}");
+            start += size;
+        }
+        assert_eq!(start, ACTOR_FRAME_DIM);
+    }
 
     #[test]
     fn sizes_match_the_contract() {

@@ -113,7 +113,7 @@ fn main() {
     let policy = Policy::load(std::path::Path::new(policy_path)).expect("policy");
     let contract = policy.contract().clone();
     contract
-        .check(&limits, &config)
+        .check(&limits, &config.deployment())
         .expect("contract fits the default config");
     println!("executor: {}", policy.executor());
     let mut stage_policy = Policy::load(std::path::Path::new(policy_path)).expect("policy");

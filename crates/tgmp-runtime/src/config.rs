@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use tgmp_perception::ElevationMapConfig;
 
+use crate::contract::{DEFAULT_POLICY_HZ, Deployment};
 use crate::policy::Inference;
 
 /// Errors reading a configuration file.
@@ -61,7 +62,8 @@ pub struct RuntimeConfig {
     /// The robot's URDF, for joint order and position/effort limits. Relative paths are
     /// relative to the config file's directory.
     pub robot_urdf: PathBuf,
-    /// The exported ONNX policy (CONTRACTS section 5). Relative to the config file's directory.
+    /// The exported ONNX policy, whose contract (`crate::contract`) must fit this config.
+    /// Relative to the config file's directory.
     pub policy: PathBuf,
     /// The policy's executor: `native` (checked against tract at load, tract when it cannot be
     /// used) or `tract`.
@@ -112,7 +114,7 @@ pub struct RatesConfig {
 impl Default for RatesConfig {
     fn default() -> Self {
         Self {
-            policy_hz: 50.0,
+            policy_hz: DEFAULT_POLICY_HZ,
             status_every_ticks: 5,
         }
     }
@@ -130,10 +132,13 @@ pub struct GainsConfig {
     pub head_kp: f64,
     /// Velocity gain of the head joints, N m s/rad.
     pub head_kd: f64,
-    /// Head pitch held while standing and walking, rad (head yaw is held at 0); default
-    /// `tgmp_core::kuavo::DEFAULT_HEAD_PITCH`, the pitch the policy was trained with. The
-    /// controller refuses a value outside the URDF's head-pitch limits (0.5236 rad on the Kuavo).
-    pub head_pitch_rad: f64,
+    /// Head pitch to hold while standing and walking, rad (head yaw is held at 0). Optional: the
+    /// runtime holds the policy contract's `head_pitch`, the pitch the policy was trained with;
+    /// when given, this key must equal it (see `crate::contract`, "The head pitch and
+    /// `gains.head-pitch-rad`"). The contract check also refuses a pitch outside the URDF's
+    /// head-pitch limits (0.5236 rad on the Kuavo).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub head_pitch_rad: Option<f64>,
     /// Stand up automatically at the first valid robot state (otherwise wait for `Start`).
     pub auto_stand: bool,
     /// Walk automatically once standing is complete (otherwise wait for `Start`).
@@ -147,7 +152,7 @@ impl Default for GainsConfig {
             damping_kd: 3.0,
             head_kp: 20.0,
             head_kd: 1.0,
-            head_pitch_rad: tgmp_core::kuavo::DEFAULT_HEAD_PITCH,
+            head_pitch_rad: None,
             auto_stand: true,
             auto_walk: false,
         }
@@ -199,7 +204,8 @@ impl Default for SafetyConfig {
     }
 }
 
-/// The height-scan pattern (CONTRACTS section 2); the policy contract must carry the same one.
+/// The height-scan grid (9 x 7 points, `tgmp_core::scan::ScanPattern`); the policy contract must
+/// carry the same one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
 pub struct HeightScanConfig {
@@ -214,9 +220,9 @@ pub struct HeightScanConfig {
 impl Default for HeightScanConfig {
     fn default() -> Self {
         Self {
-            x_min: -0.1,
-            y_min: -0.3,
-            resolution: 0.1,
+            x_min: tgmp_core::scan::DEFAULT_OFFSET[0],
+            y_min: tgmp_core::scan::DEFAULT_OFFSET[1],
+            resolution: tgmp_core::scan::DEFAULT_RESOLUTION,
         }
     }
 }
@@ -345,6 +351,16 @@ impl RuntimeConfig {
         1.0 / self.rates.policy_hz
     }
 
+    /// The settings a policy contract must agree with ([`crate::contract::PolicyContract::check`]).
+    pub fn deployment(&self) -> Deployment {
+        Deployment {
+            policy_dt: self.policy_dt(),
+            scan_resolution: self.height_scan.resolution,
+            scan_offset: [self.height_scan.x_min, self.height_scan.y_min],
+            head_pitch: self.gains.head_pitch_rad,
+        }
+    }
+
     /// Checks the ranges of every numeric field.
     ///
     /// # Errors
@@ -384,11 +400,12 @@ impl RuntimeConfig {
         non_negative("gains.damping-kd", self.gains.damping_kd)?;
         non_negative("gains.head-kp", self.gains.head_kp)?;
         non_negative("gains.head-kd", self.gains.head_kd)?;
-        // Its range is the robot's: the controller checks it against the URDF's head limits.
-        if !self.gains.head_pitch_rad.is_finite() {
+        // Its range is the robot's: the contract check compares it with the contract's pitch,
+        // which must lie inside the URDF's head limits.
+        if let Some(pitch) = self.gains.head_pitch_rad.filter(|v| !v.is_finite()) {
             return Err(ConfigError::Value {
                 key: "gains.head-pitch-rad",
-                value: self.gains.head_pitch_rad.to_string(),
+                value: pitch.to_string(),
                 reason: "must be finite",
             });
         }
@@ -487,6 +504,30 @@ mod tests {
         assert_eq!(c.rates.policy_hz, 100.0);
         assert_eq!(c.safety.stale_map_action, StaleMapAction::Damp);
         assert_eq!(c.policy, PathBuf::from("p.onnx"));
+    }
+
+    #[test]
+    fn the_head_pitch_is_pinned_only_when_given() {
+        let config = RuntimeConfig::from_toml_str("").unwrap();
+        assert_eq!(config.deployment().head_pitch, None);
+        assert!(!toml::to_string(&config).unwrap().contains("head-pitch-rad"));
+        let config = RuntimeConfig::from_toml_str("[gains]\nhead-pitch-rad = 0.45\n").unwrap();
+        assert_eq!(config.deployment().head_pitch, Some(0.45));
+        let text = toml::to_string(&config).unwrap();
+        assert_eq!(RuntimeConfig::from_toml_str(&text).unwrap(), config);
+        let err = RuntimeConfig::from_toml_str("[gains]\nhead-pitch-rad = nan\n").unwrap_err();
+        assert!(err.to_string().contains("gains.head-pitch-rad"), "{err}");
+    }
+
+    #[test]
+    fn the_deployment_is_the_configured_period_and_scan_grid() {
+        let config = RuntimeConfig::from_toml_str(
+            "[rates]\npolicy-hz = 40.0\n[height-scan]\nx-min = -0.2\ny-min = -0.25\nresolution = 0.08\n",
+        )
+        .unwrap();
+        let d = config.deployment();
+        assert_eq!(d.policy_dt, 0.025);
+        assert_eq!((d.scan_resolution, d.scan_offset), (0.08, [-0.2, -0.25]));
     }
 
     #[test]

@@ -1,37 +1,53 @@
-//! The policy contract: the `tgmp.contract` JSON stored in an exported ONNX model's metadata
-//! (CONTRACTS section 5), and its check against the robot and the runtime configuration.
+//! The policy contract: the `tgmp.contract` JSON stored in an exported ONNX model's metadata,
+//! and its check against the robot and the runtime's settings.
 //!
-//! The export side (Python) writes exactly this structure; the runtime refuses a model whose
-//! contract differs from what it drives, naming the first difference.
+//! This module is the one implementation of the contract: training builds its contract here
+//! (Python `tgmp.PolicyContract`, from the values training chose, [`TrainingSetup`]), the export
+//! writes [`PolicyContract::to_json`], and the runtime reads it back with
+//! [`PolicyContract::from_json`] and refuses a model whose contract differs from what it drives,
+//! naming the first difference ([`PolicyContract::check`]).
+//!
+//! # Versions
+//!
+//! - Version 2 (written by this code) adds `head_pitch`, the head pitch the policy was trained
+//!   with (rad); the runtime holds the head there.
+//! - Version 1 has no `head_pitch`. It is read as `head_pitch` = [`V1_HEAD_PITCH`] (0: version-1
+//!   training held the simulated head at 0) and becomes a version-2 contract in memory.
+//!
+//! # The head pitch and `gains.head-pitch-rad`
+//!
+//! The contract is the source of the head pitch: with the config key `gains.head-pitch-rad`
+//! absent, the runtime holds the contract's. The key stays optional rather than removed so that
+//! configs and run logs written before version 2 (whose resolved config always carries it) still
+//! parse; when present it pins the pitch the operator expects and must equal the contract's
+//! ([`ContractError::HeadPitch`] names both values). Either way the head targets (yaw 0, pitch)
+//! must lie inside the URDF's head joint limits ([`ContractError::HeadLimits`]).
 
 use serde::{Deserialize, Serialize};
 use tgmp_core::obs::{
-    ACTOR_FRAME_DIM, DEFAULT_ANG_VEL_SCALE, DEFAULT_COMMAND_SCALE, DEFAULT_HEIGHT_SCAN_CLIP,
-    DEFAULT_JOINT_POS_SCALE, DEFAULT_JOINT_VEL_SCALE, DEFAULT_OBS_CLIP, HISTORY_LEN, NUM_ACTIONS,
-    ObsConfig, SCAN_NX, SCAN_NY,
+    FRAME_TERMS, HISTORY_LEN, NUM_ACTIONS, NUM_MOTORS, ObsConfig, SCAN_NX, SCAN_NY,
 };
 
-use crate::config::RuntimeConfig;
 use crate::robot::RobotLimits;
 
 /// The ONNX metadata key that holds the contract JSON.
 pub const CONTRACT_KEY: &str = "tgmp.contract";
-/// The contract version this runtime reads.
-pub const CONTRACT_VERSION: u32 = 1;
-
-/// Names and sizes of the actor-frame terms, in order (CONTRACTS section 2).
-pub const FRAME_TERMS: [(&str, usize); 5] = [
-    ("base_ang_vel", 3),
-    ("projected_gravity", 3),
-    ("joint_pos", NUM_ACTIONS),
-    ("joint_vel", NUM_ACTIONS),
-    ("last_action", NUM_ACTIONS),
-];
+/// The contract version this runtime writes; it reads versions 1 and 2.
+pub const CONTRACT_VERSION: u32 = 2;
+/// The head pitch a version-1 contract is read with, rad: version-1 training held the head at 0.
+pub const V1_HEAD_PITCH: f64 = 0.0;
+/// The action clip every contract carries: the training environment applies actions unclipped,
+/// so the runtime's clip is only a bound on non-physical outputs.
+pub const ACTION_CLIP: f64 = 100.0;
+/// Control rate of the default Kuavo setup, Hz (the config's default `rates.policy-hz`).
+pub const DEFAULT_POLICY_HZ: f64 = 50.0;
 
 /// Largest tolerated difference between the contract's `policy_dt` and the configured period, s.
 const DT_TOLERANCE_S: f64 = 1e-9;
 /// Largest tolerated difference between the contract's and the config's scan pattern, m.
 const PATTERN_TOLERANCE_M: f64 = 1e-9;
+/// Largest tolerated difference between the contract's and the configured head pitch, rad.
+const HEAD_PITCH_TOLERANCE_RAD: f64 = 1e-9;
 
 /// Errors reading or checking a policy contract.
 #[derive(Debug, thiserror::Error)]
@@ -42,13 +58,21 @@ pub enum ContractError {
     /// The metadata is not valid contract JSON.
     #[error("`{CONTRACT_KEY}` is not a valid contract: {0}")]
     Json(#[from] serde_json::Error),
-    /// The contract's version is not the one this runtime reads.
-    #[error("contract version {found}, this runtime reads version {expected}")]
+    /// The contract's version is not one this runtime reads.
+    #[error("contract version {found}, this runtime reads versions 1 and {CONTRACT_VERSION}")]
     Version {
         /// Version in the file.
-        found: u32,
-        /// Version expected.
-        expected: u32,
+        found: u64,
+    },
+    /// A field that the contract's version does not have.
+    #[error("contract version {version} has no field `{field}` (added in version {added})")]
+    NotInVersion {
+        /// The field.
+        field: &'static str,
+        /// The contract's version.
+        version: u32,
+        /// The version that added the field.
+        added: u32,
     },
     /// A list has the wrong length.
     #[error("contract field `{field}` has {found} entries, expected {expected}")]
@@ -126,6 +150,28 @@ pub enum ContractError {
         /// Value from the config.
         config: f64,
     },
+    /// The head pitch differs from the one the config pins (`gains.head-pitch-rad`).
+    #[error("contract head_pitch = {contract} rad, config gains.head-pitch-rad = {config} rad")]
+    HeadPitch {
+        /// The contract's pitch.
+        contract: f64,
+        /// The configured pitch.
+        config: f64,
+    },
+    /// A head target (yaw 0, the contract's `head_pitch`) lies outside the robot's head limits.
+    #[error(
+        "head target of `{joint}` = {value} rad (yaw 0, pitch from contract head_pitch) is outside the joint limits [{lower}, {upper}]"
+    )]
+    HeadLimits {
+        /// The head joint.
+        joint: String,
+        /// The target.
+        value: f64,
+        /// Lower limit.
+        lower: f64,
+        /// Upper limit.
+        upper: f64,
+    },
     /// A `q0` entry lies outside the robot's joint limits.
     #[error(
         "contract q0 of `{joint}` = {value} rad is outside the joint limits [{lower}, {upper}]"
@@ -160,6 +206,9 @@ pub struct PolicyContract {
     pub kp: Vec<f64>,
     /// PD velocity gains the policy was trained with (26), N m s/rad.
     pub kd: Vec<f64>,
+    /// Head pitch the policy was trained with and the runtime holds (head yaw 0), rad
+    /// (version 2; a version-1 contract reads as [`V1_HEAD_PITCH`]).
+    pub head_pitch: f64,
     /// Control period, s.
     pub policy_dt: f64,
     /// The observation layout, scales and clips.
@@ -195,7 +244,7 @@ pub struct ObservationTerm {
     pub scale: f64,
 }
 
-/// The height-scan pattern (CONTRACTS section 2) and its value range.
+/// The height-scan pattern (the 9 x 7 grid of `tgmp_core::scan::ScanPattern`) and its value range.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HeightScanContract {
@@ -215,13 +264,75 @@ pub struct HeightScanContract {
     pub scale: f64,
 }
 
+/// What training chose for a policy: every contract value the observation layout does not fix
+/// (joint names, history, frame terms, scan shape, action clip and version come from the layout).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainingSetup {
+    /// `q0` and the observation scales and clips (the config of the environment's
+    /// `tgmp_core::obs::ObservationBuilder`).
+    pub obs: ObsConfig,
+    /// PD position gains (26), N m/rad.
+    pub kp: Vec<f64>,
+    /// PD velocity gains (26), N m s/rad.
+    pub kd: Vec<f64>,
+    /// Joint targets are `q0 + action_scale * action`.
+    pub action_scale: f64,
+    /// Control period, s.
+    pub policy_dt: f64,
+    /// Head pitch the simulated head was held at, rad.
+    pub head_pitch: f64,
+    /// Spacing of the scan points, m.
+    pub scan_resolution: f64,
+    /// Smallest x and y of the scan grid in the yaw-aligned base frame, m.
+    pub scan_offset: [f64; 2],
+}
+
+/// The runtime settings a contract must agree with ([`PolicyContract::check`]), read from the
+/// runtime's config by `RuntimeConfig::deployment`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deployment {
+    /// Control period, s (`1 / rates.policy-hz`).
+    pub policy_dt: f64,
+    /// Spacing of the scan points, m (`height-scan.resolution`).
+    pub scan_resolution: f64,
+    /// Smallest x and y of the scan grid, m (`height-scan.x-min`, `height-scan.y-min`).
+    pub scan_offset: [f64; 2],
+    /// The head pitch the config pins (`gains.head-pitch-rad`), rad; `None` holds the
+    /// contract's.
+    pub head_pitch: Option<f64>,
+}
+
 impl PolicyContract {
-    /// Parses a contract from its JSON text.
+    /// Parses a contract from its JSON text; a version-1 contract is read with `head_pitch` =
+    /// [`V1_HEAD_PITCH`] and becomes version [`CONTRACT_VERSION`].
     ///
     /// # Errors
+    /// [`ContractError::Version`] on a version other than 1 and 2,
+    /// [`ContractError::NotInVersion`] on a version-1 contract with `head_pitch`,
     /// [`ContractError::Json`] on malformed JSON, a missing field or an unknown one.
     pub fn from_json(text: &str) -> Result<Self, ContractError> {
-        Ok(serde_json::from_str(text)?)
+        let mut value: serde_json::Value = serde_json::from_str(text)?;
+        // A missing or non-integer version is left to serde, which names the field.
+        if let Some(object) = value.as_object_mut()
+            && let Some(version) = object.get("version").and_then(serde_json::Value::as_u64)
+        {
+            match version {
+                1 => {
+                    if object.contains_key("head_pitch") {
+                        return Err(ContractError::NotInVersion {
+                            field: "head_pitch",
+                            version: 1,
+                            added: 2,
+                        });
+                    }
+                    object.insert("head_pitch".into(), V1_HEAD_PITCH.into());
+                    object.insert("version".into(), CONTRACT_VERSION.into());
+                }
+                2 => {}
+                found => return Err(ContractError::Version { found }),
+            }
+        }
+        Ok(serde_json::from_value(value)?)
     }
 
     /// The contract as JSON text.
@@ -230,53 +341,71 @@ impl PolicyContract {
         serde_json::to_string(self).unwrap_or_default()
     }
 
-    /// The contract of a policy for the default Kuavo 4Pro setup: the robot's policy joints,
-    /// `tgmp_core::kuavo::DEFAULT_Q0`, the default config's rate and scan pattern, and the given
-    /// gains and scales. Export code starts from this and overrides what it trained differently.
-    pub fn kuavo_default(kp: Vec<f64>, kd: Vec<f64>, action_scale: f64) -> Self {
-        let config = RuntimeConfig::default();
+    /// The contract of a policy trained with `setup`; the layout's values (joint names, history
+    /// length, frame terms, scan shape, [`ACTION_CLIP`], [`CONTRACT_VERSION`]) come from
+    /// tgmp-core. Not validated: see [`PolicyContract::validate`].
+    pub fn new(setup: &TrainingSetup) -> Self {
+        let obs = &setup.obs;
+        let scales = [
+            obs.ang_vel_scale,
+            obs.gravity_scale,
+            obs.joint_pos_scale,
+            obs.joint_vel_scale,
+            obs.last_action_scale,
+        ];
         Self {
             version: CONTRACT_VERSION,
             joint_names: tgmp_core::kuavo::POLICY_JOINTS
                 .iter()
                 .map(|s| (*s).to_owned())
                 .collect(),
-            q0: tgmp_core::kuavo::DEFAULT_Q0.to_vec(),
-            action_scale,
-            action_clip: 100.0,
-            kp,
-            kd,
-            policy_dt: config.policy_dt(),
+            q0: obs.q0.to_vec(),
+            action_scale: setup.action_scale,
+            action_clip: ACTION_CLIP,
+            kp: setup.kp.clone(),
+            kd: setup.kd.clone(),
+            head_pitch: setup.head_pitch,
+            policy_dt: setup.policy_dt,
             observation: ObservationContract {
                 history_len: HISTORY_LEN,
                 frame: FRAME_TERMS
                     .iter()
-                    .zip([
-                        DEFAULT_ANG_VEL_SCALE,
-                        1.0,
-                        DEFAULT_JOINT_POS_SCALE,
-                        DEFAULT_JOINT_VEL_SCALE,
-                        1.0,
-                    ])
+                    .zip(scales)
                     .map(|((name, size), scale)| ObservationTerm {
                         name: (*name).to_owned(),
                         size: *size,
                         scale,
                     })
                     .collect(),
-                command_scale: DEFAULT_COMMAND_SCALE,
-                clip: DEFAULT_OBS_CLIP,
+                command_scale: obs.command_scale,
+                clip: obs.clip,
             },
             height_scan: HeightScanContract {
                 nx: SCAN_NX,
                 ny: SCAN_NY,
-                resolution: config.height_scan.resolution,
-                x_min: config.height_scan.x_min,
-                y_min: config.height_scan.y_min,
-                clip: DEFAULT_HEIGHT_SCAN_CLIP,
-                scale: 1.0,
+                resolution: setup.scan_resolution,
+                x_min: setup.scan_offset[0],
+                y_min: setup.scan_offset[1],
+                clip: obs.height_scan_clip,
+                scale: obs.height_scan_scale,
             },
         }
+    }
+
+    /// The contract of a policy for the default Kuavo 4Pro setup: the default observation
+    /// config (`tgmp_core::kuavo::DEFAULT_Q0`), [`DEFAULT_POLICY_HZ`], the default scan pattern,
+    /// `tgmp_core::kuavo::DEFAULT_HEAD_PITCH` and the given gains and action scale.
+    pub fn kuavo_default(kp: Vec<f64>, kd: Vec<f64>, action_scale: f64) -> Self {
+        Self::new(&TrainingSetup {
+            obs: ObsConfig::default(),
+            kp,
+            kd,
+            action_scale,
+            policy_dt: 1.0 / DEFAULT_POLICY_HZ,
+            head_pitch: tgmp_core::kuavo::DEFAULT_HEAD_PITCH,
+            scan_resolution: tgmp_core::scan::DEFAULT_RESOLUTION,
+            scan_offset: tgmp_core::scan::DEFAULT_OFFSET,
+        })
     }
 
     /// The observation scales and clips as `tgmp_core::obs::ObsConfig`, the builder training
@@ -301,6 +430,11 @@ impl PolicyContract {
         }
     }
 
+    /// The head targets the runtime holds: yaw 0 and the contract's pitch, rad.
+    pub fn head_target(&self) -> [f64; NUM_MOTORS - NUM_ACTIONS] {
+        [0.0, self.head_pitch]
+    }
+
     /// Checks the contract on its own: sizes, finiteness and ranges, independent of any robot.
     ///
     /// # Errors
@@ -308,8 +442,7 @@ impl PolicyContract {
     pub fn validate(&self) -> Result<(), ContractError> {
         if self.version != CONTRACT_VERSION {
             return Err(ContractError::Version {
-                found: self.version,
-                expected: CONTRACT_VERSION,
+                found: u64::from(self.version),
             });
         }
         for (field, len) in [
@@ -327,6 +460,12 @@ impl PolicyContract {
             }
         }
         check_all("q0", &self.q0, |v| v.is_finite(), "must be finite")?;
+        check_all(
+            "head_pitch",
+            &[self.head_pitch],
+            |v| v.is_finite(),
+            "must be finite",
+        )?;
         check_all(
             "kp",
             &self.kp,
@@ -378,10 +517,6 @@ impl PolicyContract {
                 found_size: extra.size,
             });
         }
-        debug_assert_eq!(
-            FRAME_TERMS.iter().map(|t| t.1).sum::<usize>(),
-            ACTOR_FRAME_DIM
-        );
         let scales: Vec<f64> = obs.frame.iter().map(|t| t.scale).collect();
         check_all(
             "observation.frame.scale",
@@ -433,13 +568,14 @@ impl PolicyContract {
         Ok(())
     }
 
-    /// Checks the contract against the robot and the runtime configuration: joint order,
-    /// `q0` within the joint limits, the control period and the height-scan pattern.
+    /// Checks the contract against the robot and the runtime's settings: joint order, the
+    /// control period, the height-scan pattern, `q0` within the joint limits, the head targets
+    /// within the head limits and, when the config pins one, the head pitch.
     ///
     /// # Errors
     /// The first [`ContractError`] found: the contract's own validity first, then joint order,
-    /// period, scan pattern and limits.
-    pub fn check(&self, robot: &RobotLimits, config: &RuntimeConfig) -> Result<(), ContractError> {
+    /// period, scan pattern, joint limits, head limits and head pitch.
+    pub fn check(&self, robot: &RobotLimits, runtime: &Deployment) -> Result<(), ContractError> {
         self.validate()?;
         for (index, (found, expected)) in self
             .joint_names
@@ -455,18 +591,17 @@ impl PolicyContract {
                 });
             }
         }
-        let config_dt = config.policy_dt();
-        if (self.policy_dt - config_dt).abs() > DT_TOLERANCE_S {
+        if (self.policy_dt - runtime.policy_dt).abs() > DT_TOLERANCE_S {
             return Err(ContractError::PolicyDt {
                 contract: self.policy_dt,
-                config: config_dt,
+                config: runtime.policy_dt,
             });
         }
         let scan = &self.height_scan;
         for (field, contract, cfg) in [
-            ("resolution", scan.resolution, config.height_scan.resolution),
-            ("x_min", scan.x_min, config.height_scan.x_min),
-            ("y_min", scan.y_min, config.height_scan.y_min),
+            ("resolution", scan.resolution, runtime.scan_resolution),
+            ("x_min", scan.x_min, runtime.scan_offset[0]),
+            ("y_min", scan.y_min, runtime.scan_offset[1]),
         ] {
             if (contract - cfg).abs() > PATTERN_TOLERANCE_M {
                 return Err(ContractError::HeightScan {
@@ -486,6 +621,28 @@ impl PolicyContract {
                     upper: limit.upper,
                 });
             }
+        }
+        for (&value, limit) in self
+            .head_target()
+            .iter()
+            .zip(&robot.motors()[NUM_ACTIONS..])
+        {
+            if !(value >= limit.lower && value <= limit.upper) {
+                return Err(ContractError::HeadLimits {
+                    joint: limit.name.clone(),
+                    value,
+                    lower: limit.lower,
+                    upper: limit.upper,
+                });
+            }
+        }
+        if let Some(config) = runtime.head_pitch
+            && (self.head_pitch - config).abs() > HEAD_PITCH_TOLERANCE_RAD
+        {
+            return Err(ContractError::HeadPitch {
+                contract: self.head_pitch,
+                config,
+            });
         }
         Ok(())
     }
@@ -521,20 +678,168 @@ mod tests {
         PolicyContract::kuavo_default(vec![100.0; 26], vec![2.0; 26], 0.25)
     }
 
+    /// The default runtime settings (the config's defaults, `RuntimeConfig::deployment`).
+    fn deployment() -> Deployment {
+        Deployment {
+            policy_dt: 1.0 / DEFAULT_POLICY_HZ,
+            scan_resolution: tgmp_core::scan::DEFAULT_RESOLUTION,
+            scan_offset: tgmp_core::scan::DEFAULT_OFFSET,
+            head_pitch: None,
+        }
+    }
+
+    fn json_value(c: &PolicyContract) -> serde_json::Value {
+        serde_json::from_str(&c.to_json()).unwrap()
+    }
+
     #[test]
     fn default_contract_passes_and_round_trips() {
         let c = contract();
-        c.check(&kuavo_limits(), &RuntimeConfig::default()).unwrap();
+        assert_eq!(c.version, 2);
+        assert_eq!(c.head_pitch, tgmp_core::kuavo::DEFAULT_HEAD_PITCH);
+        c.check(&kuavo_limits(), &deployment()).unwrap();
         assert_eq!(PolicyContract::from_json(&c.to_json()).unwrap(), c);
+    }
+
+    #[test]
+    fn the_training_setup_is_what_the_contract_carries() {
+        let mut obs = ObsConfig {
+            ang_vel_scale: 0.3,
+            joint_vel_scale: 0.07,
+            command_scale: [1.0, 1.5, 0.5],
+            height_scan_clip: [-1.0, 0.25],
+            height_scan_scale: 2.0,
+            ..ObsConfig::default()
+        };
+        obs.q0[3] = 0.5;
+        let setup = TrainingSetup {
+            obs: obs.clone(),
+            kp: vec![60.0; 26],
+            kd: vec![1.5; 26],
+            action_scale: 0.3,
+            policy_dt: 0.025,
+            head_pitch: 0.2,
+            scan_resolution: 0.08,
+            scan_offset: [-0.2, -0.24],
+        };
+        let c = PolicyContract::new(&setup);
+        c.validate().unwrap();
+        assert_eq!(c.obs_config(), obs);
+        assert_eq!((c.kp[0], c.kd[0], c.action_scale), (60.0, 1.5, 0.3));
+        assert_eq!((c.policy_dt, c.head_pitch), (0.025, 0.2));
+        let scan = &c.height_scan;
+        assert_eq!(
+            (scan.resolution, scan.x_min, scan.y_min, scan.nx, scan.ny),
+            (0.08, -0.2, -0.24, SCAN_NX, SCAN_NY)
+        );
+        assert_eq!(c.action_clip, ACTION_CLIP);
+        assert_eq!(c.observation.history_len, HISTORY_LEN);
+    }
+
+    #[test]
+    fn a_version_1_contract_reads_with_the_head_at_zero() {
+        let c = contract();
+        let mut v = json_value(&c);
+        v["version"] = serde_json::json!(1);
+        v.as_object_mut().unwrap().remove("head_pitch");
+        let read = PolicyContract::from_json(&v.to_string()).unwrap();
+        assert_eq!(read.version, CONTRACT_VERSION);
+        assert_eq!(read.head_pitch, 0.0);
+        assert_eq!(
+            read,
+            PolicyContract {
+                head_pitch: 0.0,
+                ..c
+            }
+        );
+        assert_eq!(json_value(&read)["version"], 2);
+    }
+
+    #[test]
+    fn versions_and_the_head_pitch_field_are_checked_when_read() {
+        let mut v = json_value(&contract());
+        v["version"] = serde_json::json!(1);
+        let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                ContractError::NotInVersion {
+                    field: "head_pitch",
+                    version: 1,
+                    added: 2
+                }
+            ),
+            "{err}"
+        );
+
+        let mut v = json_value(&contract());
+        v.as_object_mut().unwrap().remove("head_pitch");
+        let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
+        assert!(err.to_string().contains("head_pitch"), "{err}");
+
+        let mut v = json_value(&contract());
+        v["version"] = serde_json::json!(3);
+        let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
+        assert!(matches!(err, ContractError::Version { found: 3 }), "{err}");
+        assert_eq!(
+            err.to_string(),
+            "contract version 3, this runtime reads versions 1 and 2"
+        );
+
+        let mut c = contract();
+        c.version = 1;
+        assert!(matches!(
+            c.validate().unwrap_err(),
+            ContractError::Version { found: 1 }
+        ));
+    }
+
+    #[test]
+    fn the_head_pitch_must_be_finite_inside_the_limits_and_match_a_pinned_one() {
+        let limits = kuavo_limits();
+        let mut c = contract();
+        c.head_pitch = f64::NAN;
+        assert!(matches!(
+            c.validate().unwrap_err(),
+            ContractError::Value {
+                field: "head_pitch",
+                ..
+            }
+        ));
+
+        let pitch = &limits.motors()[NUM_ACTIONS + 1];
+        let mut c = contract();
+        c.head_pitch = pitch.upper + 0.01;
+        let err = c.check(&limits, &deployment()).unwrap_err();
+        assert!(
+            matches!(&err, ContractError::HeadLimits { joint, .. } if *joint == pitch.name),
+            "{err}"
+        );
+        c.head_pitch = pitch.upper;
+        c.check(&limits, &deployment()).unwrap();
+
+        let c = contract();
+        let pinned = |head_pitch| Deployment {
+            head_pitch: Some(head_pitch),
+            ..deployment()
+        };
+        c.check(&limits, &pinned(c.head_pitch)).unwrap();
+        let err = c.check(&limits, &pinned(0.0)).unwrap_err();
+        assert!(
+            matches!(err, ContractError::HeadPitch { contract, config: 0.0 } if contract == c.head_pitch),
+            "{err}"
+        );
+        assert_eq!(
+            err.to_string(),
+            "contract head_pitch = 0.45 rad, config gains.head-pitch-rad = 0 rad"
+        );
     }
 
     #[test]
     fn swapped_joints_name_the_first_difference() {
         let mut c = contract();
         c.joint_names.swap(3, 7);
-        let err = c
-            .check(&kuavo_limits(), &RuntimeConfig::default())
-            .unwrap_err();
+        let err = c.check(&kuavo_limits(), &deployment()).unwrap_err();
         match err {
             ContractError::JointName {
                 index,
@@ -551,12 +856,16 @@ mod tests {
 
     #[test]
     fn period_mismatch_is_refused() {
-        let mut c = contract();
-        c.policy_dt = 0.01;
-        let err = c
-            .check(&kuavo_limits(), &RuntimeConfig::default())
-            .unwrap_err();
-        assert!(matches!(err, ContractError::PolicyDt { .. }), "{err}");
+        let c = contract();
+        let fast = Deployment {
+            policy_dt: 0.01,
+            ..deployment()
+        };
+        let err = c.check(&kuavo_limits(), &fast).unwrap_err();
+        assert!(
+            matches!(err, ContractError::PolicyDt { contract, config: 0.01 } if contract == 0.02),
+            "{err}"
+        );
     }
 
     #[test]
@@ -601,11 +910,12 @@ mod tests {
 
     #[test]
     fn scan_pattern_and_limits_are_checked() {
-        let mut c = contract();
-        c.height_scan.x_min = 0.0;
-        let err = c
-            .check(&kuavo_limits(), &RuntimeConfig::default())
-            .unwrap_err();
+        let c = contract();
+        let shifted = Deployment {
+            scan_offset: [0.0, -0.3],
+            ..deployment()
+        };
+        let err = c.check(&kuavo_limits(), &shifted).unwrap_err();
         assert!(
             matches!(err, ContractError::HeightScan { field: "x_min", .. }),
             "{err}"
@@ -613,18 +923,16 @@ mod tests {
 
         let mut c = contract();
         c.q0[3] = -1.0; // knee limits are [0, 2.53]
-        let err = c
-            .check(&kuavo_limits(), &RuntimeConfig::default())
-            .unwrap_err();
+        let err = c.check(&kuavo_limits(), &deployment()).unwrap_err();
         assert!(err.to_string().contains("leg_l4_joint"), "{err}");
     }
 
     #[test]
     fn unknown_and_missing_fields_are_json_errors() {
-        let mut v: serde_json::Value = serde_json::from_str(&contract().to_json()).unwrap();
+        let mut v = json_value(&contract());
         v["extra"] = serde_json::json!(1);
         assert!(PolicyContract::from_json(&v.to_string()).is_err());
-        let mut v: serde_json::Value = serde_json::from_str(&contract().to_json()).unwrap();
+        let mut v = json_value(&contract());
         v.as_object_mut().unwrap().remove("kd");
         assert!(PolicyContract::from_json(&v.to_string()).is_err());
     }

@@ -39,21 +39,6 @@ pub enum ControllerError {
     /// The contract's height-scan pattern is invalid for `tgmp_core::scan::HeightScanner`.
     #[error("invalid height-scan pattern: {0}")]
     Scan(#[from] ScanError),
-    /// A head target (`gains.head-pitch-rad`, or the head yaw of 0) is outside the robot's
-    /// joint limits.
-    #[error(
-        "head target of `{joint}` = {value} rad is outside the joint limits [{lower}, {upper}]"
-    )]
-    HeadTarget {
-        /// The head joint.
-        joint: String,
-        /// The target.
-        value: f64,
-        /// Lower limit.
-        lower: f64,
-        /// Upper limit.
-        upper: f64,
-    },
 }
 
 /// Something that maps policy inputs to an action: the [`Policy`], or a stand-in in tests.
@@ -185,8 +170,8 @@ impl<P: ActionSource> Controller<P> {
     ///
     /// # Errors
     /// [`ControllerError`] when the contract's observation or scan settings are rejected by the
-    /// shared builders (never for a contract that passed [`PolicyContract::validate`]), or a
-    /// head target lies outside the robot's head joint limits.
+    /// shared builders (never for a contract that passed [`PolicyContract::validate`]). The head
+    /// is held at [`PolicyContract::head_target`], which the check keeps inside the head limits.
     pub fn new(
         config: &RuntimeConfig,
         contract: &PolicyContract,
@@ -199,20 +184,9 @@ impl<P: ActionSource> Controller<P> {
         let mut kd = [config.gains.head_kd; NUM_MOTORS];
         kp[..NUM_ACTIONS].copy_from_slice(&contract.kp[..NUM_ACTIONS]);
         kd[..NUM_ACTIONS].copy_from_slice(&contract.kd[..NUM_ACTIONS]);
-        let head_target = [0.0, config.gains.head_pitch_rad];
-        for (&value, limit) in head_target.iter().zip(&limits.motors()[NUM_ACTIONS..]) {
-            if !(value >= limit.lower && value <= limit.upper) {
-                return Err(ControllerError::HeadTarget {
-                    joint: limit.name.clone(),
-                    value,
-                    lower: limit.lower,
-                    upper: limit.upper,
-                });
-            }
-        }
         let settings = Settings {
             q0,
-            head_target,
+            head_target: contract.head_target(),
             kp,
             kd,
             action_scale: contract.action_scale,

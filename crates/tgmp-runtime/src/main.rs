@@ -249,12 +249,15 @@ fn load_setup(config_path: &Path) -> Result<(RuntimeConfig, RobotLimits, Policy)
     let config = RuntimeConfig::from_file(config_path).map_err(|e| e.to_string())?;
     let limits = RobotLimits::from_urdf_file(&config.robot_urdf).map_err(|e| e.to_string())?;
     let policy = Policy::load_with(&config.policy, config.inference).map_err(|e| e.to_string())?;
-    policy.contract().check(&limits, &config).map_err(|e| {
-        format!(
-            "policy {}: contract does not fit: {e}",
-            config.policy.display()
-        )
-    })?;
+    policy
+        .contract()
+        .check(&limits, &config.deployment())
+        .map_err(|e| {
+            format!(
+                "policy {}: contract does not fit: {e}",
+                config.policy.display()
+            )
+        })?;
     Ok((config, limits, policy))
 }
 

@@ -230,7 +230,7 @@ pub fn replay_with_config(
     let limits = RobotLimits::from_urdf_file(&config.robot_urdf)?;
     let policy = Policy::load_with(&policy_path, config.inference)?;
     let contract = policy.contract().clone();
-    contract.check(&limits, &config)?;
+    contract.check(&limits, &config.deployment())?;
     config.policy = policy_path.clone();
     config.log.path = out.to_owned();
 

@@ -40,7 +40,7 @@ fn contract() -> PolicyContract {
 fn controller(cfg: &RuntimeConfig, action: [f32; NUM_ACTIONS]) -> Controller<Fixed> {
     let c = contract();
     let limits = kuavo_limits();
-    c.check(&limits, cfg).unwrap();
+    c.check(&limits, &cfg.deployment()).unwrap();
     Controller::new(cfg, &c, limits, Fixed { action, calls: 0 }).unwrap()
 }
 
@@ -122,7 +122,10 @@ fn waits_stands_up_then_walks() {
             "joint {i}: {got} vs {want}"
         );
     }
-    assert_eq!(out.command.q_target[26..], [0.0, cfg.gains.head_pitch_rad]);
+    assert_eq!(
+        out.command.q_target[26..],
+        [0.0, tgmp_core::kuavo::DEFAULT_HEAD_PITCH]
+    );
     assert_eq!(out.command.kp[0], 80.0);
     assert_eq!(out.command.kp[27], cfg.gains.head_kp);
     assert!(out.status.transitions >= 2);
@@ -331,26 +334,23 @@ fn identical_inputs_give_identical_commands() {
 }
 
 #[test]
-fn a_head_pitch_beyond_the_urdf_limit_is_refused() {
-    let mut cfg = config(false, StaleMapAction::Stand);
+fn the_head_is_held_at_the_contracts_pitch() {
+    let cfg = config(false, StaleMapAction::Stand);
     let limits = kuavo_limits();
-    let pitch = &limits.motors()[NUM_ACTIONS + 1];
-    cfg.gains.head_pitch_rad = pitch.upper + 0.01;
-    let fixed = Fixed {
-        action: [0.0; NUM_ACTIONS],
-        calls: 0,
-    };
-    let err = Controller::new(&cfg, &contract(), limits.clone(), fixed)
-        .err()
-        .expect("refused");
-    assert!(
-        matches!(&err, ControllerError::HeadTarget { joint, .. } if *joint == pitch.name),
-        "{err}"
-    );
-    cfg.gains.head_pitch_rad = pitch.upper;
-    let fixed = Fixed {
-        action: [0.0; NUM_ACTIONS],
-        calls: 0,
-    };
-    assert!(Controller::new(&cfg, &contract(), limits, fixed).is_ok());
+    for pitch in [0.0, 0.3] {
+        let mut c = contract();
+        c.head_pitch = pitch;
+        c.check(&limits, &cfg.deployment()).unwrap();
+        let fixed = Fixed {
+            action: [0.0; NUM_ACTIONS],
+            calls: 0,
+        };
+        let mut ctl = Controller::new(&cfg, &c, limits.clone(), fixed).unwrap();
+        let t = DT_NS;
+        ctl.on_state(&state(t), t);
+        ctl.on_map(&flat_map(), t);
+        let out = *ctl.tick(t, DT).command;
+        assert_eq!(ctl.mode(), Mode::Standing);
+        assert_eq!(out.q_target[NUM_ACTIONS..], [0.0, pitch]);
+    }
 }

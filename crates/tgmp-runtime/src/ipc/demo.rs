@@ -138,7 +138,7 @@ pub fn run_demo(dir: &Path, log: &Path) -> Result<DemoSummary, DemoError> {
     let limits = RobotLimits::from_urdf_file(&config.robot_urdf)?;
     let policy = Policy::load_with(&config.policy, config.inference)?;
     let contract = policy.contract().clone();
-    contract.check(&limits, &config)?;
+    contract.check(&limits, &config.deployment())?;
     let metadata = run_metadata(&config, &policy);
     let executor = policy.executor().to_string();
     let policy_path = config.policy.clone();
