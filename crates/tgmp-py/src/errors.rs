@@ -36,6 +36,12 @@ create_exception!(
 );
 create_exception!(
     _tgmp,
+    ContractError,
+    TgmpError,
+    "A policy contract is malformed, invalid, or does not fit the robot and runtime settings."
+);
+create_exception!(
+    _tgmp,
     LinkError,
     TgmpError,
     "An iceoryx2 service of the runtime could not be opened, sent to or received from."
@@ -48,6 +54,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TerrainError", py.get_type::<TerrainError>())?;
     m.add("PerceptionError", py.get_type::<PerceptionError>())?;
     m.add("PolicyError", py.get_type::<PolicyError>())?;
+    m.add("ContractError", py.get_type::<ContractError>())?;
     m.add("LinkError", py.get_type::<LinkError>())?;
     Ok(())
 }

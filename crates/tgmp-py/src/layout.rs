@@ -1,13 +1,13 @@
-//! The shared layout as module constants: sizes, joint names, the default pose and the
-//! privileged-term table, read by the training code instead of retyping them.
+//! The shared layout as module constants: sizes, joint names, the default pose, the actor-frame
+//! terms and the privileged-term table, read by the training code instead of retyping them.
 
 use pyo3::prelude::*;
 
 use tgmp_core::kuavo;
 use tgmp_core::obs::{
     ACTOR_FRAME_DIM, COMMAND_DIM, DEFAULT_HEIGHT_SCAN_CLIP, DEFAULT_OBS_CLIP, EXPERT_STATE_DIM,
-    HISTORY_DIM, HISTORY_LEN, NUM_ACTIONS, NUM_END_EFFECTORS, NUM_MOTORS, PRIVILEGED_CLIP,
-    PRIVILEGED_DIM, PRIVILEGED_TERMS, PROPRIO_DIM, SCAN_LEN, SCAN_NX, SCAN_NY,
+    FRAME_TERMS, HISTORY_DIM, HISTORY_LEN, NUM_ACTIONS, NUM_END_EFFECTORS, NUM_MOTORS,
+    PRIVILEGED_CLIP, PRIVILEGED_DIM, PRIVILEGED_TERMS, PROPRIO_DIM, SCAN_LEN, SCAN_NX, SCAN_NY,
 };
 
 /// Adds the layout constants to the module.
@@ -15,6 +15,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NUM_ACTIONS", NUM_ACTIONS)?;
     m.add("NUM_MOTORS", NUM_MOTORS)?;
     m.add("ACTOR_FRAME_DIM", ACTOR_FRAME_DIM)?;
+    m.add("FRAME_TERMS", FRAME_TERMS.to_vec())?;
     m.add("HISTORY_LEN", HISTORY_LEN)?;
     m.add("HISTORY_DIM", HISTORY_DIM)?;
     m.add("COMMAND_DIM", COMMAND_DIM)?;
@@ -24,7 +25,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NUM_END_EFFECTORS", NUM_END_EFFECTORS)?;
     m.add("EXPERT_STATE_DIM", EXPERT_STATE_DIM)?;
     m.add("OBS_CLIP", DEFAULT_OBS_CLIP)?;
-    m.add("HEIGHT_SCAN_CLIP", (DEFAULT_HEIGHT_SCAN_CLIP[0], DEFAULT_HEIGHT_SCAN_CLIP[1]))?;
+    m.add(
+        "HEIGHT_SCAN_CLIP",
+        (DEFAULT_HEIGHT_SCAN_CLIP[0], DEFAULT_HEIGHT_SCAN_CLIP[1]),
+    )?;
     m.add("POLICY_JOINTS", kuavo::POLICY_JOINTS.to_vec())?;
     m.add("HEAD_JOINTS", kuavo::HEAD_JOINTS.to_vec())?;
     m.add("BASE_LINK", kuavo::BASE_LINK)?;

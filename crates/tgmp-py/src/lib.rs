@@ -7,6 +7,7 @@
 use pyo3::prelude::*;
 
 mod arrays;
+mod contract;
 mod errors;
 mod layout;
 mod link;
@@ -26,6 +27,7 @@ fn _tgmp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     terrain::register(m)?;
     perception::register(m)?;
     policy::register(m)?;
+    contract::register(m)?;
     link::register(m)?;
     Ok(())
 }

@@ -19,6 +19,8 @@ class PerceptionError(TgmpError): ...
 NUM_ACTIONS: int
 NUM_MOTORS: int
 ACTOR_FRAME_DIM: int
+FRAME_TERMS: list[tuple[str, int]]
+"""The terms of one actor frame in order: (name, size)."""
 HISTORY_LEN: int
 HISTORY_DIM: int
 COMMAND_DIM: int
@@ -412,6 +414,79 @@ class Policy:
         """The Kuavo 4Pro default contract with uniform gains."""
     def run(self, proprio: ArrayF, height_scan: ArrayF) -> npt.NDArray[np.float32]:
         """Actions (B, 26) float32 for `proprio` (B, 423) and `height_scan` (B, 63)."""
+
+# --- the policy contract (tgmp.PolicyContract) ---
+
+class ContractError(TgmpError): ...
+
+CONTRACT_KEY: str
+"""The ONNX metadata key of the contract JSON."""
+CONTRACT_VERSION: int
+"""The contract version written (versions 1 and 2 are read)."""
+
+class PolicyContract:
+    """The runtime's policy contract: built by training, written by the export, checked at load."""
+
+    def __init__(
+        self,
+        *,
+        q0: Sequence[float],
+        kp: Sequence[float],
+        kd: Sequence[float],
+        action_scale: float,
+        policy_dt: float,
+        head_pitch: float,
+        height_scan_resolution: float,
+        height_scan_offset: tuple[float, float],
+        ang_vel_scale: float = ...,
+        gravity_scale: float = 1.0,
+        joint_pos_scale: float = ...,
+        joint_vel_scale: float = ...,
+        last_action_scale: float = 1.0,
+        command_scale: Sequence[float] = ...,
+        clip: float = ...,
+        height_scan_clip: Sequence[float] = ...,
+        height_scan_scale: float = 1.0,
+    ) -> None:
+        """The contract of a policy trained with these values (ObservationBuilder.config fits the
+        observation keywords); the layout's values come from Rust. Not validated."""
+    @staticmethod
+    def from_json(text: str) -> PolicyContract:
+        """Parses the JSON (version 1 reads with head_pitch 0). Raises ContractError. Not validated."""
+    def to_json(self) -> str:
+        """The JSON text of the current version."""
+    def validate(self) -> None:
+        """Raises ContractError naming the first bad field."""
+    def check(
+        self,
+        robot: str | os.PathLike[str] | RobotModel,
+        *,
+        policy_dt: float | None = None,
+        height_scan_resolution: float | None = None,
+        height_scan_offset: tuple[float, float] | None = None,
+        head_pitch: float | None = None,
+    ) -> None:
+        """Checks against a robot and the runtime's settings (default: the runtime config's).
+        Raises ContractError naming the first difference, UrdfError for an unreadable robot."""
+    @property
+    def version(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def q0(self) -> list[float]: ...
+    @property
+    def kp(self) -> list[float]: ...
+    @property
+    def kd(self) -> list[float]: ...
+    @property
+    def action_scale(self) -> float: ...
+    @property
+    def action_clip(self) -> float: ...
+    @property
+    def policy_dt(self) -> float: ...
+    @property
+    def head_pitch(self) -> float: ...
+    def __eq__(self, other: object) -> bool: ...
 
 # --- the robot side of the runtime's services (tgmp.RobotLink) ---
 
