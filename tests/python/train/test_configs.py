@@ -10,6 +10,7 @@ environment.
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ from tgmp_train.configs import (  # noqa: E402
 )
 from tgmp_train.data.dataset import DatasetWriter, StateTerrainDataset, TerrainInfo  # noqa: E402
 from tgmp_train.envs.config import EnvConfig  # noqa: E402
-from tgmp_train.export import PolicyContract, export_onnx, verify_export  # noqa: E402
+from tgmp_train.export import export_onnx, verify_export  # noqa: E402
 from tgmp_train.modules.cvae import TGMPCVAE, CVAEConfig  # noqa: E402
 from tgmp_train.runners.on_policy import PolicyConfig, RewardWeights, RunnerConfig  # noqa: E402
 from tgmp_train.runners.testing import LinearTrackingEnv  # noqa: E402
@@ -42,6 +43,7 @@ from tgmp_train.runners.train import (  # noqa: E402
 )
 
 SHARED = Path(__file__).resolve().parents[3].parent / "shared"
+URDF = Path(__file__).resolve().parents[3] / "assets" / "robots" / "kuavo_s45" / "kuavo_s45.urdf"
 SMALL_POLICY = PolicyConfig(actor_hidden_dims=(32,), critic_hidden_dims=(32,))
 SMALL_PPO = PPOConfig(num_steps_per_env=6, num_mini_batches=2, num_learning_epochs=1)
 
@@ -156,11 +158,13 @@ def test_ours_on_the_kuavo_environment_and_export(artefacts: tuple[Path, Path], 
     history = runner.learn(2)
     assert "reward/lin_vel_tracking" in history[-1] and "reward/foothold_sole" in history[-1]
     contract = runner.env.policy_contract()
-    PolicyContract.from_dict(contract)  # the environment's contract is one the runtime reads
+    # The environment's contract is one the runtime accepts for the Kuavo and its default config.
+    tgmp.PolicyContract.from_json(json.dumps(contract)).check(URDF)
+    assert contract["head_pitch"] == env_cfg.robot.head_pitch
     path = export_onnx(runner.actor_critic, contract, tmp_path / "policy.onnx")
     report = verify_export(runner.actor_critic, path)
     assert report.onnxruntime <= 1e-5
-    assert all(r is None or r <= 1e-5 for r in (report.tract, report.native)), report
+    assert report.tract <= 1e-5 and report.native <= 1e-5, report
     ac, state = load_actor_critic(tmp_path / "model_2.pt")
     for a, b in zip(ac.parameters(), runner.actor_critic.parameters(), strict=True):
         assert torch.equal(a, b)

@@ -169,15 +169,14 @@ def export_tiny(
     action_scale: float = 0.25,
 ) -> Path:
     tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
-    from tgmp_train.export import PolicyContract, export_onnx
+    from tgmp_train.export import export_onnx
 
     # The runtime's own default contract (Rust), adjusted to what the test needs.
     data = tgmp.Policy.contract_template(100.0, 2.0, action_scale)
     data["policy_dt"] = policy_dt
     if q0 is not None:
         data["q0"] = [float(v) for v in q0]
-    contract = PolicyContract.from_dict(data)
-    return export_onnx(model, contract, path)
+    return export_onnx(model, data, path)
 
 
 def check_png(path: Path) -> None:

@@ -295,11 +295,13 @@ def _check_contract(path: Path, env: Any) -> None:
     """
     if path.suffix != ".onnx":
         return
-    from tgmp_train.export import ContractError, read_contract
+    import tgmp
+
+    from tgmp_train.export import read_contract
 
     try:
         contract = read_contract(path)
-    except ContractError as err:
+    except tgmp.ContractError as err:
         raise PolicySourceError(f"{path}: {err}") from err
     inner = getattr(env, "env", env)
     checks = [("policy_dt", contract.policy_dt, getattr(env, "dt", None))]

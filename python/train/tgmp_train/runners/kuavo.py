@@ -9,24 +9,25 @@
   (:func:`group_weighted_config`): ``w1 r_task + w2 r_reg + w4 r_foothold``;
 - ``next_expert_state`` = ``info["expert_state_next"]``; ``log`` = ``info["log"]``.
 
-:meth:`KuavoVecEnv.policy_contract` writes the ``tgmp.contract`` of the configuration: gains,
-``q0`` and action scale from the robot config, scales and clips from the environment's
-``tgmp.ObservationBuilder`` (the runtime's own observation code) and the pattern and clip of its
-``tgmp.HeightScanner``.
+:meth:`KuavoVecEnv.policy_contract` builds the ``tgmp.contract`` of the configuration with
+``tgmp.PolicyContract`` (the runtime's own contract code): gains, action scale and head pitch from
+the robot config, ``q0``, scales and clips from the environment's ``tgmp.ObservationBuilder`` (the
+runtime's own observation code) and the grid of its ``tgmp.HeightScanner``; everything the layout
+fixes (joint names, history, frame terms, action clip, version) comes from Rust.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import json
 import math
 
+import tgmp
 import torch
 
 from tgmp_train.envs import EnvConfig, KuavoEnv
-from tgmp_train.envs.config import POLICY_JOINTS
 from tgmp_train.envs.kuavo_env import PRIVILEGED_DIM, EnvObs
-from tgmp_train.export import CONTRACT_VERSION, FRAME_TERMS
 from tgmp_train.runners.on_policy import RewardWeights
 from tgmp_train.runners.protocol import Observations, StepResult
 
@@ -37,8 +38,6 @@ TERM_GROUPS: dict[str, str] = {
     "foothold_toe": "foothold",
     "foothold_sole": "foothold",
 }
-#: Clip of actions written into the contract: the environment applies actions unclipped.
-ACTION_CLIP: float = 100.0
 
 
 def group_weighted_config(cfg: EnvConfig, weights: RewardWeights) -> EnvConfig:
@@ -117,46 +116,24 @@ class KuavoVecEnv:
         )
 
     def policy_contract(self) -> dict:
-        """See :meth:`VecEnv.policy_contract`."""
+        """See :meth:`VecEnv.policy_contract`.
+
+        Raises:
+            tgmp.ContractError: The configuration gives an invalid contract (naming the field).
+        """
         env, robot = self.env, self.env.cfg.robot
-        obs_cfg = env.obs_builder.config
-        scales = {
-            "base_ang_vel": obs_cfg["ang_vel_scale"],
-            "projected_gravity": obs_cfg["gravity_scale"],
-            "joint_pos": obs_cfg["joint_pos_scale"],
-            "joint_vel": obs_cfg["joint_vel_scale"],
-            "last_action": obs_cfg["last_action_scale"],
-        }
-        clip = float(obs_cfg["clip"])
-        x_min, y_min = env.scanner.offset
-        nx, ny = env.scanner.shape
-        return {
-            "version": CONTRACT_VERSION,
-            "joint_names": list(POLICY_JOINTS),
-            "q0": [float(v) for v in robot.q0],
-            "action_scale": float(robot.action_scale),
-            "action_clip": ACTION_CLIP,
-            "kp": [float(v) for v in robot.kp],
-            "kd": [float(v) for v in robot.kd],
-            "policy_dt": self.step_dt,
-            "observation": {
-                "history_len": 5,
-                "frame": [
-                    {"name": name, "size": size, "scale": float(scales[name])} for name, size in FRAME_TERMS
-                ],
-                "command_scale": [float(v) for v in obs_cfg["command_scale"]],
-                "clip": clip,
-            },
-            "height_scan": {
-                "nx": int(nx),
-                "ny": int(ny),
-                "resolution": float(env.scanner.resolution),
-                "x_min": float(x_min),
-                "y_min": float(y_min),
-                "clip": [float(v) for v in obs_cfg["height_scan_clip"]],
-                "scale": float(obs_cfg["height_scan_scale"]),
-            },
-        }
+        contract = tgmp.PolicyContract(
+            **env.obs_builder.config,
+            kp=[float(v) for v in robot.kp],
+            kd=[float(v) for v in robot.kd],
+            action_scale=float(robot.action_scale),
+            policy_dt=self.step_dt,
+            head_pitch=float(robot.head_pitch),
+            height_scan_resolution=float(env.scanner.resolution),
+            height_scan_offset=tuple(float(v) for v in env.scanner.offset),
+        )
+        contract.validate()
+        return json.loads(contract.to_json())
 
     def terrain_of(self, index: int) -> tuple[str, dict, int]:
         """The terrain robot ``index`` is on now (training grid).
