@@ -1,5 +1,5 @@
-"""`tgmp.ObservationBuilder` against the layout of CONTRACTS section 2, and `tgmp.ExpertStateBuilder`
-against MuJoCo's kinematics."""
+"""`tgmp.ObservationBuilder` against the layout of docs/specification.md section 2, and
+`tgmp.ExpertStateBuilder` against MuJoCo's kinematics."""
 
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 
 def reference_fill(grid: np.ndarray, window: int) -> np.ndarray:
-    """CONTRACTS section 3 with scipy: minimum over the window with NaN (and the outside) as +inf.
+    """docs/specification.md section 3 with scipy: minimum over the window with NaN (and the outside) as +inf.
 
     Args:
         grid: (H, W) heights, NaN = unknown.

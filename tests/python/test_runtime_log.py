@@ -1,4 +1,4 @@
-"""Runtime MCAP logs decode with the reference Python `mcap` reader (CONTRACTS section 7).
+"""Runtime MCAP logs decode with the reference Python `mcap` reader (docs/specification.md section 7).
 
 Runs the real processes (``tgmp-runtime`` and ``tgmp-state-publisher``) over iceoryx2 (binaries
 and config from the ``runtime_setup`` fixture of ``conftest.py``).

@@ -1,5 +1,5 @@
 """The terrain bindings: bad inputs raise clear errors; height scans and foothold values mean
-what CONTRACTS sections 2-3 say."""
+what docs/specification.md sections 2-3 say."""
 
 from __future__ import annotations
 

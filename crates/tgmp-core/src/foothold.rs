@@ -1,5 +1,5 @@
-//! Foothold distances and the Foothold Penalty (paper section "Foothold Penalty", CONTRACTS
-//! section 3).
+//! Foothold distances and the Foothold Penalty (paper section "Foothold Penalty",
+//! docs/specification.md section 3).
 //!
 //! * `d_toe` — the minimum distance from the toe region to the terrain: rays leave the toe
 //!   points along the toe directions (forward and forward-down, in the foot frame, so they

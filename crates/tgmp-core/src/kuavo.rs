@@ -1,4 +1,4 @@
-//! Constants of the Leju Kuavo 4Pro (`kuavo_s45`), the default robot (CONTRACTS section 1).
+//! Constants of the Leju Kuavo 4Pro (`kuavo_s45`), the default robot (docs/specification.md section 1).
 //!
 //! Figures come from the robot's URDF (`assets/robots/kuavo_s45/kuavo_s45.urdf`); this module
 //! names the few that code needs without parsing the file: joint order, end-effector points
@@ -67,7 +67,7 @@ const _: () = assert!(SOLE_CENTER[0] > FOOT_HEEL_X && SOLE_CENTER[0] < FOOT_TOE_
 pub const HAND_POINTS: [[f64; 3]; 2] = [[0.0, -0.03, -0.17], [0.0, 0.03, -0.17]];
 
 /// The expert state's end effectors, as (link, point in that link's frame), in the order of
-/// CONTRACTS section 1: left sole centre, right sole centre, left hand, right hand.
+/// docs/specification.md section 1: left sole centre, right sole centre, left hand, right hand.
 pub const END_EFFECTORS: [(&str, [f64; 3]); 4] = [
     (FOOT_LINKS[0], SOLE_CENTER),
     (FOOT_LINKS[1], SOLE_CENTER),
@@ -77,7 +77,7 @@ pub const END_EFFECTORS: [(&str, [f64; 3]); 4] = [
 
 /// The default standing pose `q0` of the 26 policy joints, radians: a symmetric crouch with
 /// flat feet (hip pitch + knee + ankle pitch = 0), arms slightly abducted and bent. It is close
-/// to the stance of the Leju whole-body motion (FACTS.md) and is the `q0` of the default
+/// to the stance of the Leju whole-body motion (docs/specification.md section 8) and is the `q0` of the default
 /// policy contract.
 pub const DEFAULT_Q0: [f64; 26] = [
     0.0, 0.0, -0.28, 0.62, -0.34, 0.0, // left leg

@@ -1,4 +1,4 @@
-//! The observation, action and expert-state layout of the policy contract (CONTRACTS section 2).
+//! The observation, action and expert-state layout of the policy contract (docs/specification.md section 2).
 //!
 //! These sizes are the public interface between training, export and the runtime: the ONNX
 //! policy's inputs are `proprio` (`PROPRIO_DIM`) and `height_scan` (`SCAN_LEN`), its output
@@ -158,7 +158,10 @@ mod tests {
         assert_eq!(HISTORY_DIM, 420);
         assert_eq!(PROPRIO_DIM, 423);
         assert_eq!(PRIVILEGED_DIM, 83);
-        assert_eq!(FRAME_TERMS.iter().map(|t| t.1).sum::<usize>(), ACTOR_FRAME_DIM);
+        assert_eq!(
+            FRAME_TERMS.iter().map(|t| t.1).sum::<usize>(),
+            ACTOR_FRAME_DIM
+        );
         assert_eq!(SCAN_LEN, 63);
         assert_eq!(EXPERT_STATE_DIM, 64);
     }

@@ -6,7 +6,7 @@
 //! walls and a flat base, float32 elevations). It is built once; ray queries then run against one
 //! bounding-volume hierarchy over all of its parts, in parallel over rays.
 //!
-//! * [`Terrain::generate`] builds the kinds of CONTRACTS section 4 (see [`generate`]);
+//! * [`Terrain::generate`] builds the kinds of docs/specification.md section 4 (see [`generate`]);
 //!   every generated tile carries a [`TileInfo`] with its start pose and goal line.
 //! * [`Terrain::translated`], [`Terrain::union`] and [`Terrain::grid`] compose tiles, so one
 //!   terrain (and one MJCF) holds a whole training grid.

@@ -59,7 +59,7 @@ fn default_base_height_is_the_lower_sole_depth_at_q0() {
 
 #[test]
 fn zero_pose_stands_about_0_884_m_tall() {
-    // FACTS.md: base_link is about 0.884 m above the sole at the zero pose.
+    // docs/specification.md section 8: base_link is about 0.884 m above the sole at the zero pose.
     let model = model();
     let points = model.kuavo_end_effectors().unwrap();
     let mut out = vec![0.0; 4 * 3];

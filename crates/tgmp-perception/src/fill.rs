@@ -1,6 +1,6 @@
 //! NaN filling of a height grid by the minimum of each unknown cell's window.
 //!
-//! [`fill_nan_min`] implements CONTRACTS section 3 exactly: every NaN cell takes the minimum
+//! [`fill_nan_min`] implements docs/specification.md section 3 exactly: every NaN cell takes the minimum
 //! of the finite cells of the `window x window` square centred on it *in the input grid*
 //! (clipped at the grid's borders); a NaN cell whose window holds no finite value stays NaN;
 //! finite cells are never changed. With `passes > 1` the rule is applied again to the output

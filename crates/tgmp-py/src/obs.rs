@@ -6,11 +6,10 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use tgmp_core::obs::{
-    base,
     COMMAND_DIM, DEFAULT_ANG_VEL_SCALE, DEFAULT_COMMAND_SCALE, DEFAULT_HEIGHT_SCAN_CLIP,
     DEFAULT_JOINT_POS_SCALE, DEFAULT_JOINT_VEL_SCALE, DEFAULT_OBS_CLIP,
     ExpertStateBuilder as CoreExpert, FrameInputs, NUM_ACTIONS, ObsConfig, ObsError,
-    ObservationBuilder as CoreBuilder, PROPRIO_DIM, SCAN_LEN, SCAN_NX, SCAN_NY,
+    ObservationBuilder as CoreBuilder, PROPRIO_DIM, SCAN_LEN, SCAN_NX, SCAN_NY, base,
 };
 
 use crate::arrays::{FloatArray, to_numpy};

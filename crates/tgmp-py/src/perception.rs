@@ -359,7 +359,7 @@ impl Lidar {
 }
 
 /// Fills NaN cells of `grid (H, W)` with the minimum of the finite cells in the
-/// `window x window` square around each in the input (CONTRACTS section 3), `passes` times.
+/// `window x window` square around each in the input (docs/specification.md section 3), `passes` times.
 #[pyfunction]
 #[pyo3(signature = (grid, window=5, passes=1))]
 fn fill_nan_min<'py>(

@@ -417,7 +417,7 @@ impl TileInfo {
     }
 }
 
-/// The yaw-aligned 9 x 7 height scan (CONTRACTS section 2).
+/// The yaw-aligned 9 x 7 height scan (docs/specification.md section 2).
 #[pyclass(name = "HeightScanner", module = "tgmp._tgmp", frozen)]
 pub(crate) struct HeightScanner {
     pub(crate) inner: CoreScanner,

@@ -76,7 +76,7 @@ pub struct RuntimeConfig {
     pub safety: SafetyConfig,
     /// The 9 x 7 height-scan pattern (must equal the policy contract's).
     pub height_scan: HeightScanConfig,
-    /// iceoryx2 service names (CONTRACTS section 6).
+    /// iceoryx2 service names (docs/specification.md section 6).
     pub services: ServicesConfig,
     /// MCAP logging.
     pub log: LogConfig,
@@ -227,7 +227,7 @@ impl Default for HeightScanConfig {
     }
 }
 
-/// iceoryx2 service names (CONTRACTS section 6).
+/// iceoryx2 service names (docs/specification.md section 6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
 pub struct ServicesConfig {

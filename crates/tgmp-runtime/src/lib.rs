@@ -4,7 +4,7 @@
 //! tool, the tests and the Python bindings share:
 //!
 //! - [`config`]: the TOML configuration (unknown keys are errors);
-//! - [`msg`]: the `#[repr(C)]` payloads of the iceoryx2 services (CONTRACTS section 6);
+//! - [`msg`]: the `#[repr(C)]` payloads of the iceoryx2 services (docs/specification.md section 6);
 //! - [`contract`] and [`policy`]: the exported ONNX policy, its `tgmp.contract` metadata checked
 //!   against the robot and config, and inference (the allocation-free native executor, checked
 //!   against tract at load, or tract);

@@ -1,4 +1,4 @@
-//! The payloads of the runtime's iceoryx2 services (CONTRACTS section 6), defined once.
+//! The payloads of the runtime's iceoryx2 services (docs/specification.md section 6), defined once.
 //!
 //! Every payload is a `#[repr(C)]`, fixed-size, self-contained struct (no pointers, no heap), so
 //! it can live in shared memory and be sent without copies. With the `ipc` feature each type
@@ -7,7 +7,7 @@
 //!
 //! Times are nanoseconds of the sender's monotonic clock; the runtime's watchdog uses its own
 //! receive time, never the sender's stamp. Joint arrays hold the [`NUM_MOTORS`] motors in wire
-//! order: the 26 policy joints (CONTRACTS section 1) followed by the two head joints.
+//! order: the 26 policy joints (docs/specification.md section 1) followed by the two head joints.
 
 #[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;

@@ -1,4 +1,4 @@
-//! ONNX policy inference (CONTRACTS section 5).
+//! ONNX policy inference (docs/specification.md section 5).
 //!
 //! [`Policy::load`] reads the model, its `tgmp.contract` metadata and its interface (inputs
 //! `proprio` (B, 423) and `height_scan` (B, 63), output `action` (B, 26)), and has tract type and
@@ -178,7 +178,7 @@ impl Policy {
     ///
     /// # Errors
     /// [`PolicyLoadError`] naming the file and the first problem: unreadable file, invalid ONNX,
-    /// missing or invalid contract, an interface that differs from CONTRACTS section 5, or a
+    /// missing or invalid contract, an interface that differs from docs/specification.md section 5, or a
     /// model tract cannot plan.
     pub fn load(path: &Path) -> Result<Self, PolicyLoadError> {
         Self::load_with(path, Inference::Native)

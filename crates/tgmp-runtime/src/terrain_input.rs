@@ -214,5 +214,4 @@ mod tests {
             "a NaN pose is refused"
         );
     }
-
 }

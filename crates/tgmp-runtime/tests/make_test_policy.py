@@ -1,4 +1,4 @@
-"""Writes a small ONNX MLP with the policy interface of CONTRACTS section 5, for tests.
+"""Writes a small ONNX MLP with the policy interface of docs/specification.md section 5, for tests.
 
 The network is an MLP on ``[proprio, height_scan]`` with tanh hidden layers (default one layer of
 64; ``--layers 512,256,128`` for the size of a real actor) and random weights (fixed seed),

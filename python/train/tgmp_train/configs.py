@@ -93,7 +93,7 @@ class TrainExpertConfig:
     """``tgmp-train train-expert``: a privileged expert on one terrain, its motions as the AMP prior."""
 
     terrain: str = "flat"
-    """Terrain kind the expert trains on (CONTRACTS section 4)."""
+    """Terrain kind the expert trains on (docs/specification.md section 4)."""
     motions: tuple[Path, ...] = ()
     """Robot motion files of this terrain (GMR ``.pkl`` / Leju ``.csv``): the AMP prior."""
     com_constraint: bool = False

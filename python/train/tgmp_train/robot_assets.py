@@ -11,5 +11,5 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
-#: The project's robot description (CONTRACTS section 1).
+#: The project's robot description (docs/specification.md section 1).
 KUAVO_URDF: Path = Path(str(files("tgmp_train") / "assets" / "kuavo_s45.urdf"))

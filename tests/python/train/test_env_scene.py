@@ -43,7 +43,9 @@ def test_joint_dynamics_and_limits_come_from_config_and_urdf(scene) -> None:
     np.testing.assert_allclose(model.dof_damping[dof], cfg.damping)
     np.testing.assert_allclose(model.dof_frictionloss[dof], cfg.frictionloss)
     knee = POLICY_JOINTS.index("leg_l4_joint")
-    np.testing.assert_allclose(layout.joint_limits[knee], [0.0, 2.5307], atol=1e-4)  # FACTS.md
+    np.testing.assert_allclose(
+        layout.joint_limits[knee], [0.0, 2.5307], atol=1e-4
+    )  # docs/specification.md section 8
     assert layout.effort_limits[knee] == 180.0
     assert model.jnt_type[model.joint(ROBOT_PREFIX + "root").id] == mujoco.mjtJoint.mjJNT_FREE
 

@@ -96,7 +96,10 @@ mod tests {
         assert!(close(yaw(&q), yaw(&scaled)));
         let (g, gs) = (projected_gravity(&q), projected_gravity(&scaled));
         assert!((0..3).all(|i| close(g[i], gs[i])));
-        assert!(tilt(&[2.0, 0.0, 0.0, 2.0]).abs() < 1e-7, "yaw does not tilt");
+        assert!(
+            tilt(&[2.0, 0.0, 0.0, 2.0]).abs() < 1e-7,
+            "yaw does not tilt"
+        );
     }
 
     #[test]

@@ -53,7 +53,7 @@ pub(super) fn check_array(
     }
 }
 
-/// Builds the actor observation of N robots (CONTRACTS section 2).
+/// Builds the actor observation of N robots (docs/specification.md section 2).
 ///
 /// Each robot has a ring of [`HISTORY_LEN`] scaled and clipped actor frames. [`Self::push`]
 /// appends one frame per robot (dropping the oldest), [`Self::reset`] fills the whole history

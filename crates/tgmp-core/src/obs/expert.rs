@@ -1,4 +1,4 @@
-//! The expert state `s_t = [q, qdot, p_ee]` (CONTRACTS section 2).
+//! The expert state `s_t = [q, qdot, p_ee]` (docs/specification.md section 2).
 
 use super::builder::check_array;
 use super::error::ObsError;

@@ -2,7 +2,7 @@
 //!
 //! `f64::sin`, `cos`, `tan` and `atan2` call the platform's libm, whose last bits differ between
 //! operating systems and library versions. Terrain generation and the scan pattern must give the
-//! same numbers on every machine (CONTRACTS section 4), so they use these functions instead:
+//! same numbers on every machine (docs/specification.md section 4), so they use these functions instead:
 //! argument reduction by a three-part π/2 (Cody–Waite) and Taylor polynomials evaluated with
 //! `+ - * /` and `sqrt`, which IEEE-754 rounds exactly. The accuracy is a few ulp for
 //! arguments below `1e6` in magnitude, far beyond what geometry needs.

@@ -1,4 +1,4 @@
-//! Terrain generators for the kinds of CONTRACTS section 4.
+//! Terrain generators for the kinds of docs/specification.md section 4.
 //!
 //! Every kind builds one tile in its own frame: x from 0 to `size_x` is the direction of
 //! travel, y from 0 to `size_y` across; the ground where the robot starts is at z = 0. The

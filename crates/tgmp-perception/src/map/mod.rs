@@ -8,7 +8,7 @@
 //! copying.
 //!
 //! Reading the map ([`ElevationMap::write_heights`]) yields the window in row-major order,
-//! row = x index, column = y index (the height-scan layout of CONTRACTS section 2), with
+//! row = x index, column = y index (the height-scan layout of docs/specification.md section 2), with
 //! NaN for unknown cells. Cell `(i, j)` is centred at
 //! `(origin_x + i * resolution, origin_y + j * resolution)` ([`MapGeometry`]).
 //!

@@ -1,4 +1,4 @@
-//! MCAP logs of the runtime (CONTRACTS section 7): JSON channels with JSON Schemas, written by
+//! MCAP logs of the runtime (docs/specification.md section 7): JSON channels with JSON Schemas, written by
 //! a thread behind bounded queues, and the decoders replay uses.
 
 pub mod channels;

@@ -146,7 +146,7 @@ class CollectConfig:
     out: Path
     """Destination ``.mcap`` dataset."""
     terrain_kind: str = "flat"
-    """Terrain kind (CONTRACTS section 4)."""
+    """Terrain kind (docs/specification.md section 4)."""
     terrain_params: dict[str, float] = field(default_factory=dict)
     """Terrain parameters passed to ``tgmp.Terrain.generate``."""
     seed: int = 0

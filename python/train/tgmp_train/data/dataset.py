@@ -4,7 +4,7 @@ File layout: one MCAP channel, :data:`TOPIC`, with one JSON-schema schema (:data
 JSON messages, one per step, so Foxglove and the reference ``mcap`` reader show and decode every
 message. A message holds its episode index and step within the episode, the terrain (kind, seed,
 parameters), the expert state ``s_t`` (64 numbers: q 26, qdot 26, end effectors 4 x 3 in the root
-frame, CONTRACTS section 2) and the 9 x 7 height map flattened row-major (x index first). Episodes
+frame, docs/specification.md section 2) and the 9 x 7 height map flattened row-major (x index first). Episodes
 are written whole and contiguously; the file's ``tgmp.dataset`` metadata record carries the step
 ``dt`` and the schema version.
 
@@ -48,7 +48,7 @@ _METADATA_NAME = "tgmp.dataset"
 STEP_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": SCHEMA_NAME,
-    "description": "One step of an expert state-terrain episode (tgmp CONTRACTS section 2).",
+    "description": "One step of an expert state-terrain episode (tgmp docs/specification.md section 2).",
     "type": "object",
     "properties": {
         "episode": {"type": "integer", "minimum": 0, "description": "Episode index in the file."},
@@ -56,7 +56,7 @@ STEP_SCHEMA: dict[str, Any] = {
         "terrain": {
             "type": "object",
             "properties": {
-                "kind": {"type": "string", "description": "Terrain kind (CONTRACTS section 4)."},
+                "kind": {"type": "string", "description": "Terrain kind (docs/specification.md section 4)."},
                 "seed": {"type": "integer"},
                 "params": {"type": "object", "additionalProperties": {"type": ["number", "string"]}},
             },
@@ -89,7 +89,7 @@ class TerrainInfo:
     """The terrain an episode was recorded on.
 
     Attributes:
-        kind: Terrain kind (CONTRACTS section 4), e.g. ``"flat"`` or ``"stairs_up"``.
+        kind: Terrain kind (docs/specification.md section 4), e.g. ``"flat"`` or ``"stairs_up"``.
         params: Terrain parameters as passed to ``tgmp.Terrain.generate``.
         seed: Generation seed.
     """

@@ -88,13 +88,13 @@ class RobotConfig:
     armature: list[float] = field(
         default_factory=lambda: _legs_arms(_LEG_ARMATURE, _ARM_ARMATURE, _ARM_ARMATURE)
     )
-    """Reflected rotor inertia of each policy joint, kg m^2 (FACTS.md)."""
+    """Reflected rotor inertia of each policy joint, kg m^2 (docs/specification.md section 8)."""
     damping: list[float] = field(default_factory=lambda: _legs_arms(_LEG_DAMPING, _ARM_DAMPING, _ARM_DAMPING))
-    """Passive viscous joint damping, Nm s/rad (FACTS.md)."""
+    """Passive viscous joint damping, Nm s/rad (docs/specification.md section 8)."""
     frictionloss: list[float] = field(
         default_factory=lambda: _legs_arms(_LEG_FRICTIONLOSS, _ARM_FRICTIONLOSS, _ARM_FRICTIONLOSS)
     )
-    """Dry joint friction, Nm (FACTS.md)."""
+    """Dry joint friction, Nm (docs/specification.md section 8)."""
     self_collision: bool = False
     """Whether robot links collide with each other (terrain contacts are always on)."""
 
@@ -133,7 +133,7 @@ class TerrainConfig:
         "slope_up",
         "slope_down",
     )
-    """Terrain kind of each column (CONTRACTS section 4)."""
+    """Terrain kind of each column (docs/specification.md section 4)."""
     levels: dict[str, list[dict[str, Any]]] = field(
         default_factory=lambda: {
             "flat": [{}],
@@ -327,7 +327,7 @@ class EvalConfig:
             "beam": {"width": 0.35},
         }
     )
-    """Generator parameters of each evaluation terrain (CONTRACTS section 4)."""
+    """Generator parameters of each evaluation terrain (docs/specification.md section 4)."""
     time_limit: float = 20.0
     """Time allowed to traverse a tile, s."""
     forward_speed: float = 0.6

@@ -65,7 +65,7 @@ class EnvObs:
 
     Attributes:
         actor: (N, 420) the actor's history O_t = [o_{t-4} .. o_t], scaled and clipped by
-            `tgmp.ObservationBuilder` (CONTRACTS section 2; the runtime's own code).
+            `tgmp.ObservationBuilder` (docs/specification.md section 2; the runtime's own code).
         command: (N, 3) velocity command c_t = [v_x, v_y, w_z] as the policy sees it (scaled).
         height_scan: (N, 63) height scan (`tgmp.HeightScanner.scan`: terrain z minus base z, plus
             observation noise), clipped and scaled by `ObservationBuilder.height_scan`, row-major
@@ -82,7 +82,7 @@ class EnvObs:
 
     @property
     def proprio(self) -> torch.Tensor:
-        """(N, 423) the exported policy's `proprio` input [O_t, c_t] (CONTRACTS section 5)."""
+        """(N, 423) the exported policy's `proprio` input [O_t, c_t] (docs/specification.md section 5)."""
         return torch.cat([self.actor, self.command], dim=1)
 
 

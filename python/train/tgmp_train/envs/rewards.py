@@ -152,12 +152,12 @@ def _foothold(s: StepState, cfg: RewardConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def reward_foothold_toe(s: StepState, cfg: RewardConfig) -> np.ndarray:
-    """sum_feet -max(0, ((d_toe_thr - d_toe) / d_toe_thr)^3) (CONTRACTS section 3, via tgmp)."""
+    """sum_feet -max(0, ((d_toe_thr - d_toe) / d_toe_thr)^3) (docs/specification.md section 3, via tgmp)."""
     return _foothold(s, cfg)[0]
 
 
 def reward_foothold_sole(s: StepState, cfg: RewardConfig) -> np.ndarray:
-    """sum_feet -clip(d_sole - d_sole_thr, 0, 1) * 1[contact] (CONTRACTS section 3, via tgmp)."""
+    """sum_feet -clip(d_sole - d_sole_thr, 0, 1) * 1[contact] (docs/specification.md section 3, via tgmp)."""
     return _foothold(s, cfg)[1]
 
 

@@ -31,7 +31,7 @@ def column_title(kind: str) -> str:
     """The table header of a terrain kind (the kind itself for a terrain outside the paper's table).
 
     Args:
-        kind: Terrain kind (CONTRACTS section 4).
+        kind: Terrain kind (docs/specification.md section 4).
 
     Returns:
         The header.

@@ -8,7 +8,7 @@ environments that implement the same methods.
 Shapes use N for the number of parallel robots. Every tensor is ``torch.float32`` on
 ``VecEnv.device`` unless stated otherwise; flags are ``torch.bool``.
 
-Sizes (CONTRACTS sections 2 and 5):
+Sizes (docs/specification.md sections 2 and 5):
 
 - ``proprio`` (N, 423): the actor history ``O_t = [o_{t-4} .. o_t]`` (5 x 84, oldest first) then the
   velocity command ``c_t = [v_x, v_y, w_z]`` (3); already scaled and clipped as the exported
@@ -146,7 +146,7 @@ class VecEnv(Protocol):
         """The runtime-facing description of this environment's policy interface.
 
         Returns:
-            The ``tgmp.contract`` JSON object of CONTRACTS section 5 (joint names, q0,
+            The ``tgmp.contract`` JSON object of docs/specification.md section 5 (joint names, q0,
             action_scale, kp, kd, policy_dt, observation layout with scales and clips, height-scan
             pattern) for the current configuration.
         """

@@ -166,7 +166,8 @@ def load_actor_critic(path: Path, device: str = "cpu") -> tuple[ActorCritic, dic
 
 
 def collect(cfg: CollectConfig) -> int:
-    """Rolls out a privileged expert and writes the state-terrain dataset (CONTRACTS section 2 states).
+    """Rolls out a privileged expert and writes the state-terrain dataset (expert states as
+    docs/specification.md section 2 defines them).
 
     Each robot is one stream of the :class:`~tgmp_train.data.dataset.DatasetWriter`; an episode is
     written when it ends (with the terrain of its tile), those still running at the end too. The
