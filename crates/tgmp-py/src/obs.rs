@@ -318,6 +318,9 @@ impl ExpertStateBuilder {
     }
 }
 
+/// A float64 numpy array returned to Python.
+type Array<'py> = Bound<'py, PyArrayDyn<f64>>;
+
 /// `base_frame(base_quat (N, 4), lin_vel_world (N, 3))` -> `(projected_gravity (N, 3), yaw (N,),
 /// lin_vel_base (N, 3))`: tgmp-core's base-frame functions, as the runtime computes them.
 #[pyfunction]
@@ -326,11 +329,7 @@ fn base_frame<'py>(
     py: Python<'py>,
     base_quat: &Bound<'py, PyAny>,
     lin_vel_world: &Bound<'py, PyAny>,
-) -> PyResult<(
-    Bound<'py, PyArrayDyn<f64>>,
-    Bound<'py, PyArrayDyn<f64>>,
-    Bound<'py, PyArrayDyn<f64>>,
-)> {
+) -> PyResult<(Array<'py>, Array<'py>, Array<'py>)> {
     let quat = FloatArray::extract(base_quat, "base_quat")?;
     quat.expect_shape(&[None, Some(4)], "(N, 4)")?;
     quat.expect_finite()?;
