@@ -132,3 +132,22 @@ def test_expert_state_matches_mujoco() -> None:
             b = model.body(link).id
             expected = data.xpos[b] + data.xmat[b].reshape(3, 3) @ np.asarray(point)
             np.testing.assert_allclose(states[i, 52 + 3 * k : 55 + 3 * k], expected, atol=1e-9)
+
+
+def test_base_frame_matches_scipy_rotations() -> None:
+    """tgmp.base_frame (the runtime's base-frame math) against scipy, unnormalised quaternions too."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    quat = rng.normal(size=(64, 4))
+    vel = rng.normal(size=(64, 3))
+    gravity, yaw, lin = tgmp.base_frame(quat, vel)
+    rotation = Rotation.from_quat(quat[:, [1, 2, 3, 0]])  # scipy is (x, y, z, w); it normalises
+    np.testing.assert_allclose(gravity, rotation.inv().apply([0.0, 0.0, -1.0]), atol=1e-12)
+    np.testing.assert_allclose(lin, rotation.inv().apply(vel), atol=1e-12)
+    heading = rotation.apply([1.0, 0.0, 0.0])
+    np.testing.assert_allclose(yaw, np.arctan2(heading[:, 1], heading[:, 0]), atol=1e-12)
+    with pytest.raises(ValueError, match="zero norm"):
+        tgmp.base_frame(np.zeros((1, 4)), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match=r"\(N, 4\)"):
+        tgmp.base_frame(np.zeros((2, 3)), np.zeros((2, 3)))
