@@ -8,6 +8,7 @@ robot's, is what is checked here. The real Kuavo environment is exercised in tes
 from __future__ import annotations
 
 import json
+import lzma
 import pickle
 from pathlib import Path
 
@@ -138,6 +139,19 @@ def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(tm
     assert resumed.wall_time == pytest.approx(runner.wall_time)
     resumed.learn()
     assert resumed.iteration == 7, "a resumed run stops at the same total of iterations"
+
+
+def test_a_compressed_milestone_resumes_like_the_checkpoint(tmp_path: Path) -> None:
+    runner = _runner(tmp_path)
+    runner.learn(2)
+    milestone = tmp_path / "models" / "walk"
+    milestone.mkdir(parents=True)
+    with lzma.open(milestone / "model_2.pt.xz", "wb") as f:
+        f.write((tmp_path / "run" / "model_2.pt").read_bytes())
+    resumed = _runner(tmp_path / "b", resume=milestone)
+    assert resumed.iteration == 2 and resumed.env_steps == runner.env_steps
+    for a, b in zip(runner.actor_critic.parameters(), resumed.actor_critic.parameters(), strict=True):
+        assert torch.equal(a, b)
 
 
 def test_a_directory_without_checkpoints_is_refused(tmp_path: Path) -> None:

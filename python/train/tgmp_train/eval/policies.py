@@ -8,6 +8,7 @@ the deterministic action that deployment would send. ONNX files run through the 
 
 from __future__ import annotations
 
+import lzma
 import pickle
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -109,11 +110,12 @@ class _TorchPolicy:
 
 def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
     from tgmp_train.modules.actor_critic import ActorCritic
+    from tgmp_train.runners.on_policy import load_checkpoint
 
     try:
         # weights_only: tensors, containers and plain values only, so a checkpoint cannot run code.
-        state = torch.load(path, map_location=device, weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
+        state = load_checkpoint(path, device)
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError, lzma.LZMAError) as err:
         raise PolicySourceError(f"{path}: not a readable torch checkpoint ({err})") from err
     if not isinstance(state, Mapping) or "actor_critic" not in state or "num_privileged_obs" not in state:
         raise PolicySourceError(f"{path}: not a checkpoint of OnPolicyRunner.save (no 'actor_critic' entry)")
@@ -142,7 +144,8 @@ def load_policy(path: str | Path, backend: OnnxBackend = "tract", device: str = 
     """Loads a policy for evaluation.
 
     Args:
-        path: An exported ``.onnx`` file, or a ``.pt`` checkpoint of the training runner.
+        path: An exported ``.onnx`` file, or a ``.pt`` (or xz-compressed ``.pt.xz``) checkpoint of
+            the training runner.
         backend: ONNX inference: ``"tract"`` (the runtime's, via ``tgmp.Policy``) or ``"onnxruntime"``.
         device: Torch device of a checkpoint's actor.
 
@@ -157,6 +160,6 @@ def load_policy(path: str | Path, backend: OnnxBackend = "tract", device: str = 
         raise PolicySourceError(f"{file}: no such file")
     if file.suffix == ".onnx":
         return _onnx_policy(file, backend)
-    if file.suffix == ".pt":
+    if file.suffix == ".pt" or file.name.endswith(".pt.xz"):
         return _checkpoint_policy(file, device)
-    raise PolicySourceError(f"{file}: unknown policy type {file.suffix!r}; expected .onnx or .pt")
+    raise PolicySourceError(f"{file}: unknown policy type {file.suffix!r}; expected .onnx, .pt or .pt.xz")

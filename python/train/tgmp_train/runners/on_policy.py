@@ -18,7 +18,9 @@ second.
 
 from __future__ import annotations
 
+import io
 import json
+import lzma
 import math
 import os
 import random
@@ -79,14 +81,41 @@ def runs_root() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "tgmp" / "runs"
 
 
+def _checkpoint_iteration(path: Path) -> int | None:
+    """The iteration of ``model_<iteration>.pt`` or ``model_<iteration>.pt.xz``, else None."""
+    name = path.name.removesuffix(".xz")
+    if not (name.startswith("model_") and name.endswith(".pt")):
+        return None
+    digits = name.removeprefix("model_").removesuffix(".pt")
+    return int(digits) if digits.isdigit() else None
+
+
 def latest_checkpoint(run_dir: Path) -> Path | None:
-    """The checkpoint ``model_<iteration>.pt`` with the highest iteration in ``run_dir``, or None."""
-    found = []
-    for path in run_dir.glob("model_*.pt"):
-        suffix = path.stem.removeprefix("model_")
-        if suffix.isdigit():
-            found.append((int(suffix), path))
+    """The checkpoint with the highest iteration in ``run_dir`` (``model_<iteration>.pt``, or the
+    xz-compressed ``model_<iteration>.pt.xz`` of a committed milestone), or None."""
+    found = [(it, p) for p in run_dir.glob("model_*.pt*") if (it := _checkpoint_iteration(p)) is not None]
     return max(found)[1] if found else None
+
+
+def load_checkpoint(path: Path, device: torch.device | str = "cpu") -> dict:
+    """Reads a checkpoint, plain or xz-compressed, as tensors and plain containers only
+    (``weights_only``: a checkpoint that would run code is refused).
+
+    Args:
+        path: ``model_<iteration>.pt`` or ``model_<iteration>.pt.xz``.
+        device: Where the tensors go.
+
+    Returns:
+        The checkpoint dict.
+
+    Raises:
+        FileNotFoundError: No such file.
+        pickle.UnpicklingError: The file holds objects other than tensors and containers.
+    """
+    if path.suffix == ".xz":
+        with lzma.open(path, "rb") as f:
+            return torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
+    return torch.load(path, map_location=device, weights_only=True)
 
 
 def git_commit() -> str:
@@ -531,7 +560,7 @@ class OnPolicyRunner:
             FileNotFoundError: No such file.
             KeyError: The checkpoint lacks the discriminator this runner trains.
         """
-        state = torch.load(path, map_location=self.device, weights_only=True)
+        state = load_checkpoint(path, self.device)
         self.actor_critic.load_state_dict(state["actor_critic"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.learning_rate = float(state["learning_rate"])

@@ -19,7 +19,7 @@ from tgmp_train.configs import CollectConfig, TrainExpertConfig, TrainPolicyConf
 from tgmp_train.envs.config import EnvConfig
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.modules.discriminator import Discriminator
-from tgmp_train.runners.on_policy import OnPolicyRunner, RewardWeights, StateReward
+from tgmp_train.runners.on_policy import OnPolicyRunner, RewardWeights, StateReward, load_checkpoint
 from tgmp_train.runners.protocol import EXPERT_STATE_DIM, NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE, VecEnv
 
 EnvFactory = Callable[[RewardWeights], VecEnv]
@@ -148,7 +148,7 @@ def load_actor_critic(path: Path, device: str = "cpu") -> tuple[ActorCritic, dic
     Returns:
         The networks (eval mode) and the whole checkpoint dict.
     """
-    state = torch.load(path, map_location=device, weights_only=True)
+    state = load_checkpoint(path, device)
     weights = state["actor_critic"]
     hidden = [w.shape[0] for k, w in weights.items() if k.startswith("actor.net.") and k.endswith(".weight")]
     critic = [w.shape[0] for k, w in weights.items() if k.startswith("critic.") and k.endswith(".weight")]
