@@ -56,12 +56,18 @@ STIFF_LEG_KP = (300.0, 200.0, 400.0, 500.0, 400.0, 150.0)
 STIFF_LEG_KD = (10.0, 8.0, 10.0, 12.0, 8.0, 6.0)
 
 
-def test_zero_action_at_q0_stands_for_two_seconds_with_stiff_legs() -> None:
+def stiff_standing_env() -> KuavoEnv:
+    """Two nominal robots on flat ground with legs stiff enough to stand on PD alone, reset."""
     cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
     cfg.robot.kp[:12] = STIFF_LEG_KP * 2
     cfg.robot.kd[:12] = STIFF_LEG_KD * 2
     env = KuavoEnv(cfg)
     env.reset()
+    return env
+
+
+def test_zero_action_at_q0_stands_for_two_seconds_with_stiff_legs() -> None:
+    env = stiff_standing_env()
     start = env.base_pos.copy()
     for _ in range(int(round(2.0 / env.dt))):
         _, _, terminated, truncated, _ = env.step(torch.zeros(2, 26))
@@ -97,11 +103,7 @@ def test_the_head_is_held_at_the_runtime_pitch() -> None:
 
 def test_standing_contact_forces_reach_the_critic_unsaturated() -> None:
     """A standing robot's privileged contact forces carry its weight, well inside the clip."""
-    cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
-    cfg.robot.kp[:12] = STIFF_LEG_KP * 2
-    cfg.robot.kd[:12] = STIFF_LEG_KD * 2
-    env = KuavoEnv(cfg)
-    env.reset()
+    env = stiff_standing_env()
     for _ in range(50):
         obs, *_ = env.step(torch.zeros(2, 26))
     privileged = obs.critic[:, -PRIVILEGED_DIM:].numpy().astype(np.float64)
