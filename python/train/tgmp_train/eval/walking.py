@@ -28,7 +28,7 @@ import torch
 import tyro
 
 from tgmp_train.envs import EnvConfig, KuavoEnv
-from tgmp_train.eval.policies import load_policy
+from tgmp_train.eval.policies import PolicyFn, load_policy
 
 #: The milestone's commands, by name.
 COMMANDS: dict[str, tuple[float, float, float]] = {
@@ -74,9 +74,11 @@ class WalkingEvalConfig:
 
 @dataclass
 class CommandResult:
-    """One command's figures (velocities averaged over surviving trials)."""
+    """One command's figures: the fraction of trials up for the whole duration, the mean time up
+    (the duration for a trial that stayed up), and velocities averaged over surviving trials."""
 
     survival: float
+    mean_time_up: float
     lin_vel_x_error: float
     lin_vel_y: float
     yaw_rate_error: float
@@ -107,16 +109,17 @@ def _start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return base, quat, np.tile(env.q0, (n, 1))
 
 
-def evaluate(cfg: WalkingEvalConfig) -> dict[str, CommandResult]:
+def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str, CommandResult]:
     """Runs every command of the milestone, each on its own `cfg.trials` robots of one environment.
 
     Args:
         cfg: The evaluation settings.
+        policy: The policy to run; ``cfg.policy`` loaded when None.
 
     Returns:
         The figures per command name.
     """
-    policy = load_policy(cfg.policy)
+    policy = policy or load_policy(cfg.policy)
     env = KuavoEnv(_env_config(cfg))
     group = np.repeat(np.arange(len(COMMANDS)), cfg.trials)
     cmd = np.asarray(list(COMMANDS.values()), dtype=np.float64)[group]
@@ -125,6 +128,7 @@ def evaluate(cfg: WalkingEvalConfig) -> dict[str, CommandResult]:
     steps = int(round(cfg.duration / env.dt))
     settle = int(round(cfg.settle / env.dt))
     alive = np.ones(env.num_envs, dtype=bool)
+    time_up = np.full(env.num_envs, cfg.duration)
     start_xy = env.base_pos[:, :2].copy()
     drift = np.zeros(env.num_envs)
     sums = np.zeros((env.num_envs, 3))
@@ -132,7 +136,9 @@ def evaluate(cfg: WalkingEvalConfig) -> dict[str, CommandResult]:
         with torch.no_grad():
             actions = policy(obs.proprio, obs.height_scan)
         obs, _, terminated, _, _ = env.step(actions)
-        alive &= ~terminated.numpy()
+        fell = alive & terminated.numpy()
+        time_up[fell] = (k + 1) * env.dt
+        alive &= ~fell
         env.commands[:] = cmd
         if k * env.dt < cfg.stand_window:
             drift = np.where(alive, np.linalg.norm(env.base_pos[:, :2] - start_xy, axis=1), drift)
@@ -144,6 +150,7 @@ def evaluate(cfg: WalkingEvalConfig) -> dict[str, CommandResult]:
     for g, (name, command) in enumerate(COMMANDS.items()):
         ids = np.flatnonzero((group == g) & alive)
         survival = ids.size / cfg.trials
+        mean_up = float(time_up[group == g].mean())
         if ids.size:
             x_err = float(np.mean(np.abs(mean[ids, 0] - command[0])))
             y_abs = float(np.mean(np.abs(mean[ids, 1])))
@@ -158,7 +165,7 @@ def evaluate(cfg: WalkingEvalConfig) -> dict[str, CommandResult]:
             passed = passed and yaw_err <= cfg.yaw_rate_tolerance
         else:
             passed = passed and x_err <= cfg.lin_vel_tolerance and y_abs <= cfg.lin_vel_tolerance
-        results[name] = CommandResult(survival, x_err, y_abs, yaw_err, stand_drift, bool(passed))
+        results[name] = CommandResult(survival, mean_up, x_err, y_abs, yaw_err, stand_drift, bool(passed))
     return results
 
 
@@ -168,8 +175,10 @@ def main() -> None:
     results = evaluate(cfg)
     for name, r in results.items():
         print(
-            f"{name:10s} up {r.survival:6.1%}  |vx-cmd| {r.lin_vel_x_error:.3f}  |vy| {r.lin_vel_y:.3f}  "
-            f"|wz-cmd| {r.yaw_rate_error:.3f}  drift {r.drift:.3f} m  {'pass' if r.passed else 'FAIL'}"
+            f"{name:10s} up {r.survival:6.1%} (mean {r.mean_time_up:5.2f} s)  "
+            f"|vx-cmd| {r.lin_vel_x_error:.3f}  |vy| {r.lin_vel_y:.3f}  |wz-cmd| {r.yaw_rate_error:.3f}  "
+            f"drift {r.drift:.3f} m  "
+            f"{'pass' if r.passed else 'FAIL'}"
         )
     verdict = all(r.passed for r in results.values())
     print("milestone:", "passed" if verdict else "not passed")
