@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 import lzma
 import math
 import os
@@ -51,6 +52,8 @@ from tgmp_train.runners.protocol import (
     VecEnv,
 )
 from tgmp_train.storage.rollout import RolloutStorage
+
+logger = logging.getLogger("tgmp_train")
 
 #: A reward term the runner computes itself from the reached expert state s_t+1, shape (N, 64) -> (N,).
 StateReward = Callable[[torch.Tensor], torch.Tensor]
@@ -471,6 +474,15 @@ class OnPolicyRunner:
             if "episode/length" in stats:
                 postfix["ep_len"] = f"{stats['episode/length']:.0f}"
             bar.set_postfix(postfix)
+            if not self.cfg.progress:
+                # A background run's log gets one line per iteration instead of a progress bar.
+                logger.info(
+                    "iteration %d, %d env steps, %.0f samples/s, %s",
+                    self.iteration,
+                    self.env_steps,
+                    stats["perf/steps_per_second"],
+                    ", ".join(f"{k} {v}" for k, v in postfix.items() if k != "sps") or "no episode ended yet",
+                )
             if self.iteration % self.cfg.save_interval == 0 or it == start + total - 1:
                 self.save(self.cfg.log_dir / f"model_{self.iteration}.pt")
         if self._writer is not None:
