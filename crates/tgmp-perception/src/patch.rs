@@ -297,6 +297,7 @@ fn sample_one(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tgmp_core::scan::DEFAULT_CLIP;
 
     fn plane(rows: usize, cols: usize, f: impl Fn(f64, f64) -> f64) -> (Vec<f64>, MapGeometry) {
         let geometry = MapGeometry {
@@ -363,7 +364,7 @@ mod tests {
             )
             .unwrap();
         assert!(report.unknown > 63 && report.unknown < 126);
-        assert!(out[63..].iter().all(|&v| v == -2.0));
+        assert!(out[63..].iter().all(|&v| v == DEFAULT_CLIP[0]));
     }
 
     #[test]
@@ -374,12 +375,10 @@ mod tests {
         PatchSampler::default()
             .sample(&grid, [-0.5, 0.0, 0.0], 0.0, &mut out)
             .unwrap();
-        assert!(
-            out.iter()
-                .all(|&v| v == -2.0 || v == 1.0 || (-2.0..=1.0).contains(&v))
-        );
-        assert_eq!(out[0], -2.0);
-        assert_eq!(out[62], 1.0);
+        let [low, high] = DEFAULT_CLIP;
+        assert!(out.iter().all(|&v| (low..=high).contains(&v)));
+        assert_eq!(out[0], low);
+        assert_eq!(out[62], high);
     }
 
     #[test]
