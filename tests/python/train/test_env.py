@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import tgmp
 import torch
+from stiff_legs import stiffen_legs
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
 from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
 
@@ -50,17 +51,10 @@ def test_random_actions_give_finite_observations_of_the_contract_shapes(kind: st
     env.close()
 
 
-#: Leg gains stiff enough for PD alone to hold q0 (the ankle pitch must exceed about m g h / 2 ~
-#: 220 Nm/rad); the deployed gains of `RobotConfig` are lower and leave balancing to the policy.
-STIFF_LEG_KP = (300.0, 200.0, 400.0, 500.0, 400.0, 150.0)
-STIFF_LEG_KD = (10.0, 8.0, 10.0, 12.0, 8.0, 6.0)
-
-
 def stiff_standing_env() -> KuavoEnv:
     """Two nominal robots on flat ground with legs stiff enough to stand on PD alone, reset."""
     cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
-    cfg.robot.kp[:12] = STIFF_LEG_KP * 2
-    cfg.robot.kd[:12] = STIFF_LEG_KD * 2
+    stiffen_legs(cfg.robot)
     env = KuavoEnv(cfg)
     env.reset()
     return env

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from stiff_legs import stiffen_legs
 from tgmp_train.envs import EnvConfig, KuavoEnv, Outcome
 from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
 from tgmp_train.eval.trials import KuavoEvaluationEnv, run_trials
@@ -17,7 +18,9 @@ from tgmp_train.eval.trials import KuavoEvaluationEnv, run_trials
 EVAL_KINDS = EvalConfig().kinds
 
 
-def eval_env(seed: int, num_envs: int = 7, kinds: tuple[str, ...] = EVAL_KINDS, **evaluation) -> KuavoEnv:
+def eval_env(
+    seed: int, num_envs: int = 7, kinds: tuple[str, ...] = EVAL_KINDS, stiff: bool = False, **evaluation
+) -> KuavoEnv:
     cfg = EnvConfig(
         num_envs=num_envs,
         seed=seed,
@@ -25,6 +28,8 @@ def eval_env(seed: int, num_envs: int = 7, kinds: tuple[str, ...] = EVAL_KINDS, 
         evaluation=EvalConfig(kinds=kinds, **evaluation),
     )
     cfg.sim.nthread = 2
+    if stiff:
+        stiffen_legs(cfg.robot)
     return KuavoEnv(cfg, evaluation=True)
 
 
@@ -116,7 +121,8 @@ def test_jitter_that_can_leave_the_start_platform_is_an_error() -> None:
 
 
 def test_jittered_robots_stand_on_every_evaluation_tile_under_zero_action() -> None:
-    env = eval_env(seed=5)
+    # Stiff legs: the deployed gains need a policy to balance; the starts themselves are tested.
+    env = eval_env(seed=5, stiff=True)
     for _ in range(3):
         env.reset()
         for _ in range(25):

@@ -24,7 +24,7 @@ def test_pd_actuators_apply_the_clamped_pd_law(scene) -> None:
     rng = np.random.default_rng(0)
     q = np.asarray(cfg.q0) + rng.uniform(-0.3, 0.3, 26)
     qd = rng.uniform(-3.0, 3.0, 26)
-    target = np.asarray(cfg.q0) + rng.uniform(-0.5, 0.5, 26)
+    target = np.asarray(cfg.q0) + rng.uniform(-1.5, 1.5, 26)  # far enough to saturate ankles and wrists
     data.qpos[layout.qpos_joints] = q
     data.qvel[layout.qvel_joints] = qd
     data.ctrl[:26] = target

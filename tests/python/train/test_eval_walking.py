@@ -6,11 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+from stiff_legs import stiffen_legs
 from tgmp_train.envs import EnvConfig
 from tgmp_train.eval.walking import COMMANDS, WalkingEvalConfig, evaluate
-
-STIFF_LEG_KP = (300.0, 200.0, 400.0, 500.0, 400.0, 150.0)
-STIFF_LEG_KD = (10.0, 8.0, 10.0, 12.0, 8.0, 6.0)
 
 
 def zero_policy(proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tensor:
@@ -19,8 +17,7 @@ def zero_policy(proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tenso
 
 def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     env = EnvConfig()
-    env.robot.kp[:12] = STIFF_LEG_KP * 2
-    env.robot.kd[:12] = STIFF_LEG_KD * 2
+    stiffen_legs(env.robot)
     env.domain_rand.enabled = False
     cfg = WalkingEvalConfig(
         policy=Path("unused.pt"), trials=2, duration=3.0, settle=1.0, stand_window=3.0, env=env
