@@ -255,3 +255,10 @@ def test_episode_term_rewards_are_sums_over_the_maximum_duration(tmp_path: Path)
     stats = tracker.stats()
     assert stats["episode/length"] == 2.0
     assert stats["episode/reward_lin_vel_tracking"] == pytest.approx(0.06 / 0.2)
+
+
+def test_symmetry_without_the_robots_mirrors_is_refused(tmp_path: Path) -> None:
+    env = LinearTrackingEnv(num_envs=8, max_episode_length=20)
+    cfg = RunnerConfig(log_dir=tmp_path / "run", progress=False)
+    with pytest.raises(ValueError, match="needs the robot's mirrors"):
+        OnPolicyRunner(env, SMALL_POLICY, PPOConfig(symmetry=True), RewardWeights(), cfg)

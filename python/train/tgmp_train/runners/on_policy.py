@@ -41,6 +41,7 @@ from tqdm import tqdm
 from tgmp_train.algorithms.amp import AMP
 from tgmp_train.algorithms.checks import check_finite
 from tgmp_train.algorithms.ppo import PPO, PPOConfig
+from tgmp_train.algorithms.symmetry import Mirrors
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.runners.protocol import (
     EXPERT_STATE_DIM,
@@ -285,6 +286,7 @@ class OnPolicyRunner:
         runner: Loop settings.
         amp: The discriminator and its expert source, or None for no style reward (Baseline RL).
         state_rewards: Runner-side reward terms on s_t+1 (group ``constraint``), by name.
+        mirrors: The robot's left/right mirrors, needed when ``ppo.symmetry`` is on.
     """
 
     def __init__(
@@ -296,6 +298,7 @@ class OnPolicyRunner:
         runner: RunnerConfig,
         amp: AMP | None = None,
         state_rewards: Mapping[str, StateReward] | None = None,
+        mirrors: Mirrors | None = None,
     ) -> None:
         self.env = env
         self.cfg = runner
@@ -314,11 +317,6 @@ class OnPolicyRunner:
             critic_hidden_dims=policy.critic_hidden_dims,
             init_noise_std=policy.init_noise_std,
         ).to(self.device)
-        mirrors = None
-        if ppo.symmetry:
-            from tgmp_train.algorithms.symmetry import kuavo_mirrors
-
-            mirrors = kuavo_mirrors()
         self.ppo = PPO(self.actor_critic, ppo, self.generator, mirrors)
         self.amp = amp
         if amp is not None:

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from tgmp_train.algorithms.amp import AMP, ExpertSource
+from tgmp_train.algorithms.symmetry import kuavo_mirrors
 from tgmp_train.configs import CollectConfig, TrainExpertConfig, TrainPolicyConfig
 from tgmp_train.envs.config import EnvConfig
 from tgmp_train.modules.actor_critic import ActorCritic
@@ -95,7 +96,8 @@ def build_policy_runner(cfg: TrainPolicyConfig, make_env: EnvFactory | None = No
         )
         amp = AMP(disc, source, cfg.amp)
     env = (make_env or _kuavo_factory(cfg.env, device))(weights)
-    runner = OnPolicyRunner(env, cfg.policy, cfg.ppo, weights, cfg.runner, amp)
+    mirrors = kuavo_mirrors(cfg.env.robot.urdf) if cfg.ppo.symmetry else None
+    runner = OnPolicyRunner(env, cfg.policy, cfg.ppo, weights, cfg.runner, amp, mirrors=mirrors)
     runner.manifest_config = dataclasses.asdict(cfg)
     return runner
 
@@ -133,7 +135,10 @@ def build_expert_runner(
         source = experts.motion_source(cfg.motions, env.step_dt, cfg.runner.device, cfg.runner.seed)
     disc = Discriminator(EXPERT_STATE_DIM, hidden_dims=cfg.amp.hidden_dims, conditioned=False)
     amp = AMP(disc, source, cfg.amp)
-    runner = OnPolicyRunner(env, cfg.policy, cfg.ppo, cfg.rewards, cfg.runner, amp, expert_state_rewards(cfg))
+    mirrors = kuavo_mirrors(cfg.env.robot.urdf) if cfg.ppo.symmetry else None
+    runner = OnPolicyRunner(
+        env, cfg.policy, cfg.ppo, cfg.rewards, cfg.runner, amp, expert_state_rewards(cfg), mirrors=mirrors
+    )
     runner.manifest_config = dataclasses.asdict(cfg)
     return runner
 
