@@ -25,7 +25,7 @@ from tgmp_train.algorithms.amp import AMPConfig
 from tgmp_train.algorithms.constraints import ArmBalanceConstraint, CoMConstraint
 from tgmp_train.algorithms.ppo import PPOConfig
 from tgmp_train.envs.config import EnvConfig
-from tgmp_train.runners.on_policy import PolicyConfig, RewardWeights, RunnerConfig, runs_root
+from tgmp_train.runners.on_policy import PolicyConfig, RewardGroupWeights, RunnerConfig, runs_root
 
 Method = Literal["baseline-rl", "amp", "ours", "ours-no-cvae", "ours-no-condition", "ours-no-foothold"]
 ExpertKind = Literal["none", "decoder", "dataset"]
@@ -77,7 +77,7 @@ class TrainPolicyConfig:
     """PPO hyperparameters (the paper's table)."""
     amp: AMPConfig = field(default_factory=AMPConfig)
     """Discriminator training."""
-    rewards: RewardWeights = field(default_factory=RewardWeights)
+    rewards: RewardGroupWeights = field(default_factory=RewardGroupWeights)
     """Reward-group weights w1..w4 (the method may zero the foothold weight)."""
     runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(log_dir=runs_root() / "policy"))
     """Loop, logging and checkpoints."""
@@ -112,7 +112,7 @@ class TrainExpertConfig:
     """PPO hyperparameters."""
     amp: AMPConfig = field(default_factory=AMPConfig)
     """Discriminator training (standard discriminator: one terrain)."""
-    rewards: RewardWeights = field(default_factory=RewardWeights)
+    rewards: RewardGroupWeights = field(default_factory=RewardGroupWeights)
     """Reward-group weights."""
     runner: RunnerConfig = field(default_factory=lambda: RunnerConfig(log_dir=runs_root() / "expert"))
     """Loop, logging and checkpoints."""

@@ -33,7 +33,7 @@ from tgmp_train.data.dataset import DatasetWriter, StateTerrainDataset, TerrainI
 from tgmp_train.envs.config import EnvConfig  # noqa: E402
 from tgmp_train.export import export_onnx, verify_export  # noqa: E402
 from tgmp_train.modules.cvae import TGMPCVAE, CVAEConfig  # noqa: E402
-from tgmp_train.runners.on_policy import PolicyConfig, RewardWeights, RunnerConfig  # noqa: E402
+from tgmp_train.runners.on_policy import PolicyConfig, RewardGroupWeights, RunnerConfig  # noqa: E402
 from tgmp_train.runners.testing import LinearTrackingEnv  # noqa: E402
 from tgmp_train.runners.train import (  # noqa: E402
     build_expert_runner,
@@ -78,7 +78,7 @@ def artefacts(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return prior, dataset
 
 
-def _test_env(weights: RewardWeights) -> LinearTrackingEnv:
+def _test_env(weights: RewardGroupWeights) -> LinearTrackingEnv:
     groups = {"task": weights.task, "reg": weights.reg, "foothold": weights.foothold}
     return LinearTrackingEnv(num_envs=4, max_episode_length=10, group_weights=groups)
 

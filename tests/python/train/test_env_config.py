@@ -27,7 +27,7 @@ def test_from_dict_builds_nested_configs() -> None:
     [
         ({"num_env": 8}, ["EnvConfig", "num_env"]),
         ({"sim": {"timestepp": 0.01}}, ["SimConfig", "timestepp"]),
-        ({"rewards": {"weights": {"feet_slid": -1.0}}}, ["RewardWeights", "feet_slid"]),
+        ({"rewards": {"weights": {"feet_slid": -1.0}}}, ["RewardTermWeights", "feet_slid"]),
     ],
 )
 def test_unknown_keys_are_rejected(data: dict, names: list[str]) -> None:

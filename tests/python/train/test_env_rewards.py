@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
-from tgmp_train.envs.config import RewardConfig, RewardWeights, TerminationConfig
+from tgmp_train.envs import config as config_module
+from tgmp_train.envs.config import (
+    REWARD_GROUPS,
+    RewardConfig,
+    RewardTermWeights,
+    TerminationConfig,
+    term,
+    term_group,
+)
 from tgmp_train.envs.rewards import REWARD_TERMS, StepState, compute_rewards
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 
@@ -117,7 +126,28 @@ def test_terms_at_rest() -> None:
 
 
 def test_every_term_has_a_weight() -> None:
-    assert set(REWARD_TERMS) == set(RewardWeights.__dataclass_fields__)
+    assert set(REWARD_TERMS) == set(RewardTermWeights.__dataclass_fields__)
+
+
+def test_every_term_declares_its_group_beside_its_weight() -> None:
+    groups = {name: term_group(name) for name in REWARD_TERMS}
+    assert {n for n, g in groups.items() if g == "task"} == {"lin_vel_tracking", "ang_vel_tracking"}
+    assert {n for n, g in groups.items() if g == "foothold"} == {"foothold_toe", "foothold_sole"}
+    assert set(groups.values()) == set(REWARD_GROUPS)
+    with pytest.raises(KeyError, match="no reward term 'feet_slid'"):
+        term_group("feet_slid")
+    with pytest.raises(ValueError, match="reward group must be one of"):
+        term(1.0, "style")
+
+
+def test_a_term_without_a_group_is_refused_not_filed_under_reg(monkeypatch: pytest.MonkeyPatch) -> None:
+    @dataclasses.dataclass
+    class Forgotten(RewardTermWeights):
+        new_term: float = 1.0
+
+    monkeypatch.setattr(config_module, "RewardTermWeights", Forgotten)
+    with pytest.raises(KeyError, match="'new_term' declares no group"):
+        term_group("new_term")
 
 
 def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
@@ -140,7 +170,7 @@ def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
         "foothold_sole": 1.0,
     }
     # The opt-in terms are off by default: the paper's table is the default total.
-    assert RewardWeights().feet_air_time == 0.0 and RewardWeights().orientation == 0.0
+    assert RewardTermWeights().feet_air_time == 0.0 and RewardTermWeights().orientation == 0.0
     expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
     assert total[0] == pytest.approx(expected, rel=1e-12)
     assert terms["termination"][1] == pytest.approx(-200.0 * dt)

@@ -30,7 +30,7 @@ from tgmp_train.runners.experts import CVAEPrior
 from tgmp_train.runners.on_policy import (
     OnPolicyRunner,
     PolicyConfig,
-    RewardWeights,
+    RewardGroupWeights,
     RunnerConfig,
     _EpisodeTracker,
 )
@@ -63,7 +63,7 @@ def _runner(tmp_path: Path, env: VecEnv | None = None, **kwargs) -> OnPolicyRunn
     disc = Discriminator(hidden_dims=SMALL_AMP.hidden_dims, conditioned=True, scan_embed_dim=8)
     amp = AMP(disc, DecoderExpertSource(_prior(), torch.Generator().manual_seed(0)), SMALL_AMP)
     cfg = RunnerConfig(log_dir=tmp_path / "run", save_interval=2, progress=False, **kwargs)
-    return OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardWeights(), cfg, amp)
+    return OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardGroupWeights(), cfg, amp)
 
 
 def test_the_test_env_and_the_prior_satisfy_the_protocols() -> None:
@@ -226,7 +226,7 @@ def test_runner_adds_constraint_terms(tmp_path: Path) -> None:
     height = base_height_above_soles(env.reset().expert_state).mean().item()
     com = CoMConstraint(target_height=height, sigma=10.0)
     runner = OnPolicyRunner(
-        env, SMALL_POLICY, SMALL_PPO, RewardWeights(constraint=2.0), cfg, None, {"com": com.reward}
+        env, SMALL_POLICY, SMALL_PPO, RewardGroupWeights(constraint=2.0), cfg, None, {"com": com.reward}
     )
     stats = runner.learn(1)[-1]
     assert 1.0 * env.reward_scale < stats["reward/com"] <= 2.0 * env.reward_scale
@@ -237,7 +237,7 @@ def test_episode_statistics_count_whole_episodes(tmp_path: Path) -> None:
     # No joint bound can be reached: every episode times out after exactly 5 steps.
     env = LinearTrackingEnv(num_envs=3, max_episode_length=5, joint_bound=1e9)
     cfg = RunnerConfig(log_dir=tmp_path, progress=False, tensorboard=False)
-    stats = OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardWeights(), cfg).learn(2)[-1]
+    stats = OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardGroupWeights(), cfg).learn(2)[-1]
     assert stats["episode/length"] == 5.0
     assert stats["episode/count"] == 3 * (2 * SMALL_PPO.num_steps_per_env // 5)
     # Per-term episode sums over the 5 s maximum: no termination, tracking within its weight.
@@ -261,4 +261,4 @@ def test_symmetry_without_the_robots_mirrors_is_refused(tmp_path: Path) -> None:
     env = LinearTrackingEnv(num_envs=8, max_episode_length=20)
     cfg = RunnerConfig(log_dir=tmp_path / "run", progress=False)
     with pytest.raises(ValueError, match="needs the robot's mirrors"):
-        OnPolicyRunner(env, SMALL_POLICY, PPOConfig(symmetry=True), RewardWeights(), cfg)
+        OnPolicyRunner(env, SMALL_POLICY, PPOConfig(symmetry=True), RewardGroupWeights(), cfg)

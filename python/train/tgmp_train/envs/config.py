@@ -227,42 +227,71 @@ class DomainRandConfig:
     """Uniform noise half-width on the height scan, m."""
 
 
-@dataclass
-class RewardWeights:
-    """The one table of reward weights (the paper's reward table; foothold terms added)."""
+#: The groups of the paper's total reward that environment terms belong to.
+REWARD_GROUPS = ("task", "reg", "foothold")
 
-    lin_vel_tracking: float = 5.0
+
+def term(weight: float, group: str) -> Any:
+    """A field of `RewardTermWeights`: the term's default weight and its reward group."""
+    if group not in REWARD_GROUPS:
+        raise ValueError(f"reward group must be one of {REWARD_GROUPS}, got {group!r}")
+    return field(default=weight, metadata={"group": group})
+
+
+def term_group(name: str) -> str:
+    """The reward group (`REWARD_GROUPS`) the term ``name`` of `RewardTermWeights` declares.
+
+    Raises:
+        KeyError: No such term, or a term declared without its group.
+    """
+    for f in dataclasses.fields(RewardTermWeights):
+        if f.name == name:
+            if "group" not in f.metadata:
+                raise KeyError(f"reward term {name!r} declares no group: declare it with term(weight, group)")
+            return f.metadata["group"]
+    raise KeyError(f"no reward term {name!r}")
+
+
+@dataclass
+class RewardTermWeights:
+    """The one table of reward weights (the paper's reward table; foothold terms added).
+
+    Each term declares its group in the paper's total reward beside its weight: ``task`` (w1),
+    ``reg`` (w2, regularisation and termination) or ``foothold`` (w4); `term_group` reads it and
+    the runner scales each group by its weight in `RewardGroupWeights`."""
+
+    lin_vel_tracking: float = term(5.0, "task")
     """exp(-|v_xy - v_xy^cmd|^2)."""
-    ang_vel_tracking: float = 3.0
+    ang_vel_tracking: float = term(3.0, "task")
     """exp(-(w_z - w_z^cmd)^2)."""
-    joint_vel: float = -2.0e-3
+    joint_vel: float = term(-2.0e-3, "reg")
     """|qdot|^2."""
-    joint_acc: float = -2.5e-7
+    joint_acc: float = term(-2.5e-7, "reg")
     """|qddot|^2."""
-    joint_torque: float = -1.0e-5
+    joint_torque: float = term(-1.0e-5, "reg")
     """|tau|^2."""
-    joint_power: float = -2.0e-5
+    joint_power: float = term(-2.0e-5, "reg")
     """|tau . qdot|."""
-    action_rate: float = -0.005
+    action_rate: float = term(-0.005, "reg")
     """|a_t - a_{t-1}|^2."""
-    action_smoothness: float = -0.01
+    action_smoothness: float = term(-0.01, "reg")
     """|(a_t - a_{t-1}) - (a_{t-1} - a_{t-2})|^2."""
-    joint_limit: float = -1.0
+    joint_limit: float = term(-1.0, "reg")
     """sum_j max(0, q - q_max) + max(0, q_min - q)."""
-    feet_slide: float = -0.1
+    feet_slide: float = term(-0.1, "reg")
     """sum_feet |v_xy^foot|^2 * 1[contact]."""
-    contact_force: float = -0.001
+    contact_force: float = term(-0.001, "reg")
     """sum_feet max(0, |f| - f_threshold)."""
-    termination: float = -200.0
+    termination: float = term(-200.0, "reg")
     """1[reset by a termination, not a time-out]."""
-    foothold_toe: float = 1.0
+    foothold_toe: float = term(1.0, "foothold")
     """r_toe = -max(0, ((d_toe_thr - d_toe) / d_toe_thr)^3), summed over feet (already negative)."""
-    foothold_sole: float = 1.0
+    foothold_sole: float = term(1.0, "foothold")
     """r_sole = -clip(d_sole - d_sole_thr, 0, 1) * contact, summed over feet (already negative)."""
-    feet_air_time: float = 0.0
+    feet_air_time: float = term(0.0, "reg")
     """Opt-in, not in the paper: sum_feet (t_air - air_time_target) * 1[touchdown], while the
     commanded planar speed exceeds `moving_command` (legged_gym's stepping term; 0 = off)."""
-    orientation: float = 0.0
+    orientation: float = term(0.0, "reg")
     """Opt-in, not in the paper: |g_xy|^2 of the projected gravity (0 = off)."""
 
 
@@ -270,7 +299,7 @@ class RewardWeights:
 class RewardConfig:
     """Reward weights and the parameters inside the terms."""
 
-    weights: RewardWeights = field(default_factory=RewardWeights)
+    weights: RewardTermWeights = field(default_factory=RewardTermWeights)
     """Weight of each `reward_<name>` term."""
     scale_by_dt: bool = True
     """Multiply every weighted term by the policy step (Isaac Lab's reward-manager convention)."""

@@ -21,69 +21,36 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 import tgmp
 import torch
 
 from tgmp_train.envs.backend import MujocoRolloutBackend, PhysicsBackend
+from tgmp_train.envs.commands import CommandGenerator
 from tgmp_train.envs.config import HEAD_JOINTS, NUM_ACTIONS, POLICY_JOINTS, EnvConfig
+from tgmp_train.envs.curriculum import next_rows
+from tgmp_train.envs.evaluation import check_start_jitter, crossed_goal, jittered_starts, success_rates
+from tgmp_train.envs.geometry import ground_below
+from tgmp_train.envs.observations import (
+    HISTORY_DIM,
+    PRIVILEGED_DIM,
+    ActorFrame,
+    EnvObs,
+    ObservationPath,
+    scale_privileged,
+)
+from tgmp_train.envs.pushes import PushSchedule
 from tgmp_train.envs.randomization import make_variants
 from tgmp_train.envs.rewards import StepState, compute_rewards
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 from tgmp_train.envs.terrain_grid import TerrainGrid
 
-#: Length of the privileged critic extras (tgmp-core `obs::PRIVILEGED_TERMS`).
-PRIVILEGED_DIM = tgmp.PRIVILEGED_DIM
-
-#: The flattened actor history O_t (tgmp-core `obs::HISTORY_DIM`).
-HISTORY_DIM = tgmp.HISTORY_DIM
-
-#: Per-value scale of the privileged extras, from the term table (SI units -> order 1).
-_PRIVILEGED_SCALE = np.concatenate([np.full(size, scale) for _, size, scale, _ in tgmp.PRIVILEGED_TERMS])
-
-#: Rays start this far above the point they measure (so a point slightly below ground still hits), m.
-_RAY_LIFT = 1.0
-#: Longest downward ray, m.
-_RAY_MAX = 5.0
 #: Second entry of the seed of the evaluation start stream (`[EnvConfig.seed, _START_STREAM]`).
 _START_STREAM = 0x5747
-#: Half-extent of the robot's standing footprint around the base, m (feet ~0.25 m long, ~0.2 m
-#: apart): the part of the start platform a jittered start must keep under the robot.
-_FOOTPRINT = 0.25
-#: Largest height difference to the tile's start z that still counts as the start platform, m.
-_PLATFORM_TOL = 1e-6
 
 StyleRewardFn = Callable[["KuavoEnv"], torch.Tensor]
-
-
-@dataclass
-class EnvObs:
-    """Observations of N robots (float32 torch tensors on the environment's device).
-
-    Attributes:
-        actor: (N, 420) the actor's history O_t = [o_{t-4} .. o_t], scaled and clipped by
-            `tgmp.ObservationBuilder` (docs/specification.md section 2; the runtime's own code).
-        command: (N, 3) velocity command c_t = [v_x, v_y, w_z] as the policy sees it (scaled).
-        height_scan: (N, 63) height scan (`tgmp.HeightScanner.scan`: terrain z minus base z, plus
-            observation noise), clipped and scaled by `ObservationBuilder.height_scan`, row-major
-            (9 x 7, x first).
-        critic: (N, 420 + 3 + 63 + PRIVILEGED_DIM) [O_t, c_t, h_t, privileged extras].
-        expert_state: (N, 64) s_t = [q, qdot, p_ee (4 x 3, root frame)].
-    """
-
-    actor: torch.Tensor
-    command: torch.Tensor
-    height_scan: torch.Tensor
-    critic: torch.Tensor
-    expert_state: torch.Tensor
-
-    @property
-    def proprio(self) -> torch.Tensor:
-        """(N, 423) the exported policy's `proprio` input [O_t, c_t] (docs/specification.md section 5)."""
-        return torch.cat([self.actor, self.command], dim=1)
 
 
 class KuavoEnv:
@@ -133,7 +100,7 @@ class KuavoEnv:
         )
         self._init_geometry()
         if evaluation:
-            self._check_start_jitter()
+            check_start_jitter(self.grid, cfg.evaluation)
         self._init_buffers()
         self.style_reward: StyleRewardFn | None = None
         self._keep_rows = False
@@ -142,60 +109,13 @@ class KuavoEnv:
     # ----------------------------------------------------------------------------------- setup
 
     def _init_geometry(self) -> None:
-        """The tgmp objects: height scanner, actor observation builder, expert-state builder."""
+        """The tgmp objects: height scanner, observation path, expert-state builder."""
         cfg = self.cfg
         self.kinematics = tgmp.RobotModel.from_urdf(str(cfg.robot.urdf))
         self.expert_builder = tgmp.ExpertStateBuilder(self.kinematics)
         self.scanner = tgmp.HeightScanner()
-        self.obs_builder = tgmp.ObservationBuilder(
-            self.num_envs, q0=np.asarray(cfg.robot.q0, dtype=np.float64)
-        )
-        self._pending_history_reset = np.zeros(0, dtype=np.int64)
+        self.observation = ObservationPath(self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64))
         self._terrain_floor = self.grid.terrain.bounds[0][2]
-
-    def _check_start_jitter(self) -> None:
-        """Check the evaluation start jitter keeps the robot's footprint on every start platform.
-
-        Casts one downward ray at each corner of the footprint-expanded jitter rectangle around each
-        tile's start; every corner must hit the ground at the start's height.
-
-        Raises:
-            ValueError: A jitter half-width is negative or not finite, or a jittered start can leave
-                a tile's start platform (the message names the tile kind).
-        """
-        ev = self.cfg.evaluation
-        widths = {
-            "start_jitter_longitudinal": ev.start_jitter_longitudinal,
-            "start_jitter_lateral": ev.start_jitter_lateral,
-            "start_jitter_yaw": ev.start_jitter_yaw,
-            "start_joint_noise": ev.start_joint_noise,
-        }
-        for name, value in widths.items():
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ValueError(f"EvalConfig.{name} must be finite and >= 0, got {value}")
-        tiles = self.grid.tiles
-        corners = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
-        half = np.array([ev.start_jitter_longitudinal, ev.start_jitter_lateral]) + _FOOTPRINT
-        local = corners * half  # (4, 2) along / across the heading
-        c, s = np.cos(tiles.heading), np.sin(tiles.heading)
-        dx = c[:, None] * local[None, :, 0] - s[:, None] * local[None, :, 1]
-        dy = s[:, None] * local[None, :, 0] + c[:, None] * local[None, :, 1]
-        origins = np.repeat(tiles.start[:, None, :], 4, axis=1)
-        origins[:, :, 0] += dx
-        origins[:, :, 1] += dy
-        origins[:, :, 2] += _RAY_LIFT
-        origins = origins.reshape(-1, 3)
-        down = np.tile(np.array([0.0, 0.0, -1.0]), (origins.shape[0], 1))
-        dist = self.grid.terrain.ray_cast(origins, down, _RAY_MAX).reshape(-1, 4)
-        ground = origins[:, 2].reshape(-1, 4) - dist
-        off = ~(np.abs(ground - tiles.start[:, 2:3]) <= _PLATFORM_TOL)  # NaN-safe: a miss is off
-        if np.any(off):
-            bad = sorted(set(tiles.kinds[np.any(off, axis=1)].tolist()))
-            raise ValueError(
-                f"EvalConfig start jitter (longitudinal {ev.start_jitter_longitudinal} m, lateral "
-                f"{ev.start_jitter_lateral} m, plus a {_FOOTPRINT} m footprint) leaves the start "
-                f"platform of the evaluation tile(s) {bad}"
-            )
 
     def _init_buffers(self) -> None:
         n, cfg = self.num_envs, self.cfg
@@ -214,9 +134,10 @@ class KuavoEnv:
         self.targets = np.tile(self.q0, (n, 1))
         self.last_qd = np.zeros((n, NUM_ACTIONS))
         self.qdd = np.zeros((n, NUM_ACTIONS))
-        self.commands = np.zeros((n, 3))
-        self.flat_mode = np.zeros(n, dtype=np.int64)
-        self.command_timer = np.zeros(n)
+        self.command_generator = CommandGenerator(
+            cfg.commands, n, self.dt, self.rng, cfg.evaluation.forward_speed if self.evaluation else None
+        )
+        self.commands = self.command_generator.commands
         self.episode_time = np.zeros(n)
         self.episode_steps = np.zeros(n, dtype=np.int64)
         self.row = np.zeros(n, dtype=np.int64)
@@ -225,10 +146,7 @@ class KuavoEnv:
         self.spawn_xy = np.zeros((n, 2))
         self.variant = np.zeros(n, dtype=np.int64)
         self.delay = np.zeros(n, dtype=np.int64)
-        self.push_force = np.zeros((n, 3))
-        self.push_torque = np.zeros((n, 3))
-        self.push_start = np.full(n, np.inf)
-        self.push_end = np.zeros(n)
+        self.pushes = PushSchedule(cfg.domain_rand, n, self.rng)
         self.feet_air_time = np.zeros((n, 2))
         self.touchdown_air_time = np.zeros((n, 2))
         self.episode_sums: dict[str, np.ndarray] = {}
@@ -286,50 +204,22 @@ class KuavoEnv:
         Raises:
             ValueError: Actions have the wrong shape or are not finite.
         """
-        a = actions.detach().to("cpu", torch.float64).numpy()
-        if a.shape != (self.num_envs, NUM_ACTIONS):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {NUM_ACTIONS}), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError("actions contain NaN or inf")
-        self.last_last_actions[:] = self.last_actions
-        self.last_actions[:] = self.actions
-        self.actions[:] = a
+        self._take_actions(actions)
         self._apply_physics()
         self.episode_time += self.dt
         self.episode_steps += 1
         self._read_state(advance=True)
         self._geometry()
-        self._update_commands()
+        traversal = self.grid.tiles.traversal[self.tile]
+        self.command_generator.update(traversal, _wrap(self.grid.tiles.heading[self.tile] - self.base_yaw))
 
         s = self.step_state(terminated=np.zeros(self.num_envs, dtype=bool))
         flags = termination_flags(s, self.cfg.termination)
-        failed = np.logical_or.reduce(list(flags.values()))
         log: dict[str, float] = {f"termination/{k}": float(v.mean()) for k, v in flags.items()}
         info: dict = {"log": log}
-        if self.evaluation:
-            reached = self._reached()
-            outcome = evaluation_outcome(flags, reached, self.episode_time, self.cfg.evaluation.time_limit)
-            info["outcome"] = outcome
-            done_ids = np.flatnonzero(outcome != Outcome.RUNNING)
-            kinds = self.grid.tiles.kinds[self.tile[done_ids]]
-            self.outcomes.extend(zip(kinds.tolist(), outcome[done_ids].tolist(), strict=True))
-            terminated = failed
-            truncated = outcome == Outcome.TIMEOUT
-            finished = outcome != Outcome.RUNNING
-        else:
-            terminated = failed
-            truncated = (self.episode_time >= self.cfg.termination.episode_length) & ~failed
-            finished = terminated | truncated
+        terminated, truncated, finished = self._episode_ends(flags, info)
         s.terminated = terminated
-        reward, terms = compute_rewards(s, self.cfg.rewards, self.dt)
-        if self.style_reward is not None and self.cfg.rewards.style_weight != 0.0:
-            style = self.style_reward(self).detach().to("cpu", torch.float64).numpy()
-            terms["style"] = self.cfg.rewards.style_weight * self.dt * style
-            reward = reward + terms["style"]
-        for name, value in terms.items():
-            log[f"reward/{name}"] = float(value.mean())
-            self.episode_sums.setdefault(name, np.zeros(self.num_envs))
-            self.episode_sums[name] += value
+        reward = self._rewards(s, log)
         info["expert_state_next"] = self._tensor(self._expert_state())
         info["final_joint_pos"] = self.q.copy()
         info["final_joint_torque"] = self.tau.copy()
@@ -409,10 +299,7 @@ class KuavoEnv:
 
     def success_rates(self) -> dict[str, float]:
         """Success rate per evaluation terrain over the trials finished so far (evaluation mode)."""
-        rates: dict[str, list[int]] = {}
-        for kind, outcome in self.outcomes:
-            rates.setdefault(kind, []).append(int(outcome == Outcome.SUCCESS))
-        return {kind: float(np.mean(v)) for kind, v in rates.items()}
+        return success_rates(self.outcomes)
 
     def close(self) -> None:
         """Release the physics thread pool."""
@@ -422,7 +309,19 @@ class KuavoEnv:
 
     # -------------------------------------------------------------------------------- stepping
 
+    def _take_actions(self, actions: torch.Tensor) -> None:
+        """Checks the policy's actions and shifts the action history."""
+        a = actions.detach().to("cpu", torch.float64).numpy()
+        if a.shape != (self.num_envs, NUM_ACTIONS):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {NUM_ACTIONS}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("actions contain NaN or inf")
+        self.last_last_actions[:] = self.last_actions
+        self.last_actions[:] = self.actions
+        self.actions[:] = a
+
     def _apply_physics(self) -> None:
+        """Targets from the actions (held for the action delay), pushes, `decimation` physics steps."""
         new_targets = self.q0 + self.action_scale * self.actions
         held = self._substep[None, :] < self.delay[:, None]
         self._ctrl[:, :, :NUM_ACTIONS] = np.where(
@@ -430,11 +329,42 @@ class KuavoEnv:
         )
         self._ctrl[:, :, self._head_act] = self._head_target
         self.targets[:] = new_targets
-        self._update_pushes()
+        self.pushes.update(self.episode_time)
         self._xfrc[:] = 0.0
-        self._xfrc[:, :, self.layout.base_body, :3] = self.push_force[:, None]
-        self._xfrc[:, :, self.layout.base_body, 3:] = self.push_torque[:, None]
+        self._xfrc[:, :, self.layout.base_body, :3] = self.pushes.force[:, None]
+        self._xfrc[:, :, self.layout.base_body, 3:] = self.pushes.torque[:, None]
         self.backend.step(self._ctrl, self._xfrc)
+
+    def _episode_ends(
+        self, flags: dict[str, np.ndarray], info: dict
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Which episodes end this step: (terminated, truncated, finished), each (N,) bool. In
+        evaluation mode the paper's protocol decides: its outcomes go to `info["outcome"]` and
+        `outcomes`, and a trial that reached its goal is finished without being either."""
+        failed = np.logical_or.reduce(list(flags.values()))
+        if not self.evaluation:
+            truncated = (self.episode_time >= self.cfg.termination.episode_length) & ~failed
+            return failed, truncated, failed | truncated
+        reached = crossed_goal(self.grid.tiles, self.tile, self.base_pos[:, :2])
+        outcome = evaluation_outcome(flags, reached, self.episode_time, self.cfg.evaluation.time_limit)
+        info["outcome"] = outcome
+        done_ids = np.flatnonzero(outcome != Outcome.RUNNING)
+        kinds = self.grid.tiles.kinds[self.tile[done_ids]]
+        self.outcomes.extend(zip(kinds.tolist(), outcome[done_ids].tolist(), strict=True))
+        return failed, outcome == Outcome.TIMEOUT, outcome != Outcome.RUNNING
+
+    def _rewards(self, s: StepState, log: dict[str, float]) -> np.ndarray:
+        """(N,) total reward of this step; each weighted term logged and summed per episode."""
+        reward, terms = compute_rewards(s, self.cfg.rewards, self.dt)
+        if self.style_reward is not None and self.cfg.rewards.style_weight != 0.0:
+            style = self.style_reward(self).detach().to("cpu", torch.float64).numpy()
+            terms["style"] = self.cfg.rewards.style_weight * self.dt * style
+            reward = reward + terms["style"]
+        for name, value in terms.items():
+            log[f"reward/{name}"] = float(value.mean())
+            self.episode_sums.setdefault(name, np.zeros(self.num_envs))
+            self.episode_sums[name] += value
+        return reward
 
     def _hold_ctrl(self, targets: np.ndarray, count: int) -> np.ndarray:
         """(count, nu) controls holding policy joints at `targets` ((26,)) and the head at its pitch."""
@@ -442,28 +372,6 @@ class KuavoEnv:
         ctrl[:, :NUM_ACTIONS] = targets
         ctrl[:, self._head_act] = self._head_target
         return ctrl
-
-    def _update_pushes(self) -> None:
-        dr = self.cfg.domain_rand
-        if not dr.enabled or dr.push_interval <= 0.0:
-            return
-        t = self.episode_time
-        ended = t >= self.push_end
-        self.push_force[ended] = 0.0
-        self.push_torque[ended] = 0.0
-        start = np.flatnonzero(t >= self.push_start)
-        if start.size:
-            k = start.size
-            angle = self.rng.uniform(-np.pi, np.pi, size=k)
-            magnitude = self.rng.uniform(*dr.push_force, size=k)
-            self.push_force[start] = np.stack(
-                [magnitude * np.cos(angle), magnitude * np.sin(angle), np.zeros(k)], axis=1
-            )
-            axis = self.rng.normal(size=(k, 3))
-            axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-            self.push_torque[start] = axis * self.rng.uniform(*dr.push_torque, size=(k, 1))
-            self.push_end[start] = t[start] + dr.push_duration
-            self.push_start[start] = t[start] + self.rng.exponential(dr.push_interval, size=k)
 
     def _clear_actions(self, ids: np.ndarray) -> None:
         """Forgets the action history of robots ``ids``: targets back to q0, no velocity history.
@@ -526,10 +434,7 @@ class KuavoEnv:
         n = self.num_envs
         terrain = self.grid.terrain
         points = np.concatenate([self.base_pos[:, None, :], self.sole_pos], axis=1).reshape(-1, 3)
-        origins = points + np.array([0.0, 0.0, _RAY_LIFT])
-        down = np.tile(np.array([0.0, 0.0, -1.0]), (origins.shape[0], 1))
-        dist = terrain.ray_cast(origins, down, _RAY_MAX)
-        ground = np.where(np.isfinite(dist), origins[:, 2] - dist, -np.inf).reshape(n, 3)
+        ground = ground_below(terrain, points).reshape(n, 3)
         self.base_height = self.base_pos[:, 2] - ground[:, 0]
         # Above a bottomless gap the downward ray misses (height +inf: not a fall by itself); a base
         # below every terrain surface has fallen off or into a gap.
@@ -577,7 +482,9 @@ class KuavoEnv:
         heading = tiles.heading[self.tile[ids]]
         q = np.tile(self.q0, (k, 1))
         if self.evaluation:
-            start, heading, q = self._evaluation_starts(start, heading)
+            start, heading, q = jittered_starts(
+                cfg.evaluation, start, heading, self.q0, self.layout.joint_limits, self.start_rng
+            )
         qpos = np.zeros((k, self.model.nq))
         qpos[:] = self.model.qpos0
         r = self.layout.qpos_root
@@ -597,115 +504,26 @@ class KuavoEnv:
         if dr.enabled:
             lo, hi = dr.action_delay_steps
             self.delay[ids] = self.rng.integers(lo, hi + 1, size=k)
-            if dr.push_interval > 0.0:
-                self.push_start[ids] = self.rng.exponential(dr.push_interval, size=k)
-        self.push_end[ids] = 0.0
-        self.push_force[ids] = 0.0
-        self.push_torque[ids] = 0.0
+        self.pushes.reset(ids)
         self._clear_actions(ids)
         self.feet_air_time[ids] = 0.0
         self.touchdown_air_time[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
-        self._resample_commands(ids)
-        self._pending_history_reset = np.union1d(self._pending_history_reset, ids)
-
-    def _evaluation_starts(
-        self, start: np.ndarray, heading: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Randomised starts of evaluation trials around the tiles' start poses (`EvalConfig`).
-
-        Draws, from `start_rng`, a (K, 2) offset uniform in +-(longitudinal, lateral) half-widths in
-        the tile-heading frame, a (K,) yaw offset and (K, 26) joint noise, in that order.
-
-        Args:
-            start: (K, 3) the tiles' start positions (x, y, ground z), m.
-            heading: (K,) the tiles' start yaws, rad.
-
-        Returns:
-            start: (K, 3) jittered start positions (same ground z: the platform is flat).
-            heading: (K,) jittered start yaws, rad.
-            q: (K, 26) start joint positions, rad, q0 plus noise clipped to the joint limits.
-        """
-        ev, k = self.cfg.evaluation, start.shape[0]
-        half = np.array([ev.start_jitter_longitudinal, ev.start_jitter_lateral])
-        along, across = (self.start_rng.uniform(-1.0, 1.0, size=(k, 2)) * half).T
-        yaw = self.start_rng.uniform(-1.0, 1.0, size=k) * ev.start_jitter_yaw
-        noise = self.start_rng.uniform(-1.0, 1.0, size=(k, NUM_ACTIONS)) * ev.start_joint_noise
-        c, s = np.cos(heading), np.sin(heading)
-        start = start.copy()
-        start[:, 0] += c * along - s * across
-        start[:, 1] += s * along + c * across
-        limits = self.layout.joint_limits
-        q = np.clip(self.q0 + noise, limits[:, 0], limits[:, 1])
-        return start, heading + yaw, q
+        self.command_generator.resample(ids, self.grid.tiles.traversal[self.tile[ids]])
+        self.observation.restart(ids)
 
     def _update_curriculum(self, ids: np.ndarray) -> None:
-        cfg = self.cfg.terrain
-        tiles = self.grid.tiles
-        tile = self.tile[ids]
-        heading = np.stack([np.cos(tiles.heading[tile]), np.sin(tiles.heading[tile])], axis=1)
-        progress = np.sum((self.base_pos[ids, :2] - self.spawn_xy[ids]) * heading, axis=1)
-        length = np.sum(np.abs(tiles.size[tile] * heading), axis=1)
-        commanded = np.abs(self.commands[ids, 0]) * self.episode_time[ids]
-        traversal = tiles.traversal[tile]
-        up = traversal & (progress > cfg.promote_fraction * length)
-        down = traversal & (progress < cfg.demote_fraction * commanded) & ~up
-        row = self.row[ids] + up.astype(np.int64) - down.astype(np.int64)
-        solved = row >= self.grid.num_rows
-        row[solved] = self.rng.integers(0, self.grid.num_rows, size=int(solved.sum()))
-        self.row[ids] = np.clip(row, 0, self.grid.num_rows - 1)
-
-    def _resample_commands(self, ids: np.ndarray) -> None:
-        cfg = self.cfg.commands
-        k = ids.size
-        traversal = self.grid.tiles.traversal[self.tile[ids]]
-        if self.evaluation:
-            speed = np.full(k, self.cfg.evaluation.forward_speed)
-        else:
-            speed = self.rng.uniform(*cfg.traverse_speed, size=k)
-        mode = self.rng.integers(0, len(cfg.flat_modes), size=k)
-        vx_max, vx_min = cfg.lin_vel_x[1], cfg.lin_vel_x[0]
-        vx = self.rng.uniform(0.0, 1.0, size=k)
-        vy = self.rng.uniform(*cfg.lin_vel_y, size=k)
-        wz = self.rng.uniform(0.0, 1.0, size=k)
-        names = np.array(cfg.flat_modes)[mode]
-        flat_vx = np.select(
-            [names == "forward", names == "backward"], [vx * vx_max, vx * vx_min], default=0.5 * vx * vx_max
+        self.row[ids] = next_rows(
+            self.cfg.terrain,
+            self.grid.tiles,
+            self.grid.num_rows,
+            self.row[ids],
+            self.tile[ids],
+            self.base_pos[ids, :2] - self.spawn_xy[ids],
+            np.abs(self.commands[ids, 0]) * self.episode_time[ids],
+            self.rng,
         )
-        flat_vy = np.where((names == "forward") | (names == "backward"), vy, 0.0)
-        flat_wz = np.select(
-            [names == "turn_left", names == "turn_right"],
-            [wz * cfg.ang_vel_z[1], wz * cfg.ang_vel_z[0]],
-            default=0.0,
-        )
-        stand = self.rng.uniform(size=k) < cfg.standing_fraction
-        self.commands[ids, 0] = np.where(traversal, speed, np.where(stand, 0.0, flat_vx))
-        self.commands[ids, 1] = np.where(traversal, 0.0, np.where(stand, 0.0, flat_vy))
-        self.commands[ids, 2] = np.where(traversal, 0.0, np.where(stand, 0.0, flat_wz))
-        self.flat_mode[ids] = mode
-        self.command_timer[ids] = cfg.resample_time
-
-    def _update_commands(self) -> None:
-        """Traversal tiles hold the tile heading (yaw-rate command from the heading error);
-        flat tiles draw new commands every `resample_time` seconds."""
-        cfg = self.cfg.commands
-        tiles = self.grid.tiles
-        traversal = tiles.traversal[self.tile]
-        error = _wrap(tiles.heading[self.tile] - self.base_yaw)
-        hold = np.clip(cfg.heading_gain * error, *cfg.ang_vel_z)
-        self.commands[:, 2] = np.where(traversal, hold, self.commands[:, 2])
-        self.command_timer -= self.dt
-        due = np.flatnonzero(~traversal & (self.command_timer <= 0.0))
-        if due.size:
-            self._resample_commands(due)
-
-    def _reached(self) -> np.ndarray:
-        tiles = self.grid.tiles
-        tile = self.tile
-        offset = self.base_pos[:, :2] - tiles.goal[tile, :2]
-        crossed = np.sum(offset * tiles.goal_direction[tile], axis=1) >= 0.0
-        return crossed & tiles.traversal[tile]
 
     # ---------------------------------------------------------------------------- observations
 
@@ -732,8 +550,8 @@ class KuavoEnv:
                 self.variants.friction[v, None],
                 self.variants.com_offset[v],
                 delay_s[:, None],
-                self.push_force,
-                self.push_torque,
+                self.pushes.force,
+                self.pushes.torque,
                 self.feet_height,
                 self.feet_air_time,
             ],
@@ -741,29 +559,21 @@ class KuavoEnv:
         )
 
     def _observations(self) -> EnvObs:
-        """Push this step's (noisy) actor frame, restart the history of reset robots, assemble."""
+        """This step's observations: the (noisy) actor frame and scan through the observation path,
+        the critic's privileged extras beside them."""
         dr, n = self.cfg.domain_rand, self.num_envs
-        frame = (
-            np.ascontiguousarray(self.base_ang_vel + self._noise(dr.noise_ang_vel, (n, 3))),
-            np.ascontiguousarray(self.projected_gravity + self._noise(dr.noise_gravity, (n, 3))),
-            np.ascontiguousarray(self.q + self._noise(dr.noise_q, (n, NUM_ACTIONS))),
-            np.ascontiguousarray(self.qd + self._noise(dr.noise_qdot, (n, NUM_ACTIONS))),
-            np.ascontiguousarray(self.actions),
+        frame = ActorFrame(
+            base_ang_vel=self.base_ang_vel + self._noise(dr.noise_ang_vel, (n, 3)),
+            projected_gravity=self.projected_gravity + self._noise(dr.noise_gravity, (n, 3)),
+            q=self.q + self._noise(dr.noise_q, (n, NUM_ACTIONS)),
+            qdot=self.qd + self._noise(dr.noise_qdot, (n, NUM_ACTIONS)),
+            last_action=self.actions,
         )
-        self.obs_builder.push(*frame)
-        ids = self._pending_history_reset
-        if ids.size:
-            self.obs_builder.reset(ids.tolist(), *(np.ascontiguousarray(x[ids]) for x in frame))
-            self._pending_history_reset = np.zeros(0, dtype=np.int64)
-        proprio = self.obs_builder.proprio(np.ascontiguousarray(self.commands))
         raw = self.height_scan.reshape(n, -1)
-        scan = self.obs_builder.height_scan(
-            np.ascontiguousarray(raw + self._noise(dr.noise_height, raw.shape))
+        proprio, scan = self.observation.observe(
+            frame, self.commands, raw + self._noise(dr.noise_height, raw.shape)
         )
-        privileged = np.clip(
-            self._privileged() * _PRIVILEGED_SCALE, -tgmp.PRIVILEGED_CLIP, tgmp.PRIVILEGED_CLIP
-        )
-        critic = np.concatenate([proprio, scan, privileged], axis=1)
+        critic = np.concatenate([proprio, scan, scale_privileged(self._privileged())], axis=1)
         return EnvObs(
             actor=self._tensor(proprio[:, :HISTORY_DIM]),
             command=self._tensor(proprio[:, HISTORY_DIM:]),

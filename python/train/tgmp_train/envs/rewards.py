@@ -174,7 +174,7 @@ def reward_orientation(s: StepState, cfg: RewardConfig) -> np.ndarray:
     return np.sum(s.projected_gravity[:, :2] ** 2, axis=1)
 
 
-#: Every term, by name (= the field of `RewardWeights` that weights it).
+#: Every term, by name (= the field of `RewardTermWeights` that weights it).
 REWARD_TERMS: dict[str, RewardFn] = {
     "lin_vel_tracking": reward_lin_vel_tracking,
     "ang_vel_tracking": reward_ang_vel_tracking,

@@ -27,20 +27,13 @@ import tgmp
 import torch
 
 from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.envs.config import term_group
 from tgmp_train.envs.kuavo_env import PRIVILEGED_DIM, EnvObs
-from tgmp_train.runners.on_policy import RewardWeights
+from tgmp_train.runners.on_policy import RewardGroupWeights
 from tgmp_train.runners.protocol import Observations, StepResult
 
-#: Group of each environment reward term in the paper's total reward; every other term is ``reg``.
-TERM_GROUPS: dict[str, str] = {
-    "lin_vel_tracking": "task",
-    "ang_vel_tracking": "task",
-    "foothold_toe": "foothold",
-    "foothold_sole": "foothold",
-}
 
-
-def group_weighted_config(cfg: EnvConfig, weights: RewardWeights) -> EnvConfig:
+def group_weighted_config(cfg: EnvConfig, weights: RewardGroupWeights) -> EnvConfig:
     """A copy of ``cfg`` whose reward table is multiplied by the group weights w1, w2, w4.
 
     Args:
@@ -54,7 +47,7 @@ def group_weighted_config(cfg: EnvConfig, weights: RewardWeights) -> EnvConfig:
     group_weight = {"task": weights.task, "reg": weights.reg, "foothold": weights.foothold}
     table = cfg.rewards.weights
     for f in dataclasses.fields(table):
-        scale = group_weight[TERM_GROUPS.get(f.name, "reg")]
+        scale = group_weight[term_group(f.name)]
         setattr(table, f.name, getattr(table, f.name) * scale)
     return cfg
 
@@ -76,7 +69,7 @@ class KuavoVecEnv:
         self.reward_scale = self.step_dt if env.cfg.rewards.scale_by_dt else 1.0
 
     @classmethod
-    def build(cls, cfg: EnvConfig, weights: RewardWeights, device: str = "cpu") -> KuavoVecEnv:
+    def build(cls, cfg: EnvConfig, weights: RewardGroupWeights, device: str = "cpu") -> KuavoVecEnv:
         """Builds the environment with the group weights applied to its reward table.
 
         Args:
@@ -123,7 +116,7 @@ class KuavoVecEnv:
         """
         env, robot = self.env, self.env.cfg.robot
         contract = tgmp.PolicyContract(
-            **env.obs_builder.config,
+            **env.observation.builder.config,
             kp=[float(v) for v in robot.kp],
             kd=[float(v) for v in robot.kd],
             action_scale=float(robot.action_scale),

@@ -61,7 +61,7 @@ StateReward = Callable[[torch.Tensor], torch.Tensor]
 
 
 @dataclass
-class RewardWeights:
+class RewardGroupWeights:
     """Weights of the reward groups in the total reward. ``task``, ``reg`` and ``foothold`` are
     applied by the environment (its factory scales the environment's term table by group),
     ``amp`` and ``constraint`` by the runner."""
@@ -294,7 +294,7 @@ class OnPolicyRunner:
         env: VecEnv,
         policy: PolicyConfig,
         ppo: PPOConfig,
-        weights: RewardWeights,
+        weights: RewardGroupWeights,
         runner: RunnerConfig,
         amp: AMP | None = None,
         state_rewards: Mapping[str, StateReward] | None = None,

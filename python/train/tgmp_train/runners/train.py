@@ -20,14 +20,14 @@ from tgmp_train.configs import CollectConfig, TrainExpertConfig, TrainPolicyConf
 from tgmp_train.envs.config import EnvConfig
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.modules.discriminator import Discriminator
-from tgmp_train.runners.on_policy import OnPolicyRunner, RewardWeights, StateReward, load_checkpoint
+from tgmp_train.runners.on_policy import OnPolicyRunner, RewardGroupWeights, StateReward, load_checkpoint
 from tgmp_train.runners.protocol import EXPERT_STATE_DIM, NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE, VecEnv
 
-EnvFactory = Callable[[RewardWeights], VecEnv]
+EnvFactory = Callable[[RewardGroupWeights], VecEnv]
 
 
 def _kuavo_factory(cfg: EnvConfig, device: str) -> EnvFactory:
-    def make(weights: RewardWeights) -> VecEnv:
+    def make(weights: RewardGroupWeights) -> VecEnv:
         from tgmp_train.runners.kuavo import KuavoVecEnv
 
         return KuavoVecEnv.build(cfg, weights, device)
@@ -191,7 +191,7 @@ def collect(cfg: CollectConfig) -> int:
     env_cfg.seed = cfg.seed
     env_cfg.domain_rand.noise_height = 0.0
     actor_critic, _ = load_actor_critic(cfg.checkpoint, cfg.device)
-    env = KuavoVecEnv.build(env_cfg, RewardWeights(), cfg.device)
+    env = KuavoVecEnv.build(env_cfg, RewardGroupWeights(), cfg.device)
     torch.manual_seed(cfg.seed)
     cfg.output.parent.mkdir(parents=True, exist_ok=True)
 

@@ -1,0 +1,128 @@
+"""The training side of the one observation path: what the environment hands the learner.
+
+The actor's inputs are built by `tgmp.ObservationBuilder`, the runtime's own code, fed exactly as
+the runtime feeds it at every policy tick (docs/specification.md section 2): one frame
+[base angular velocity, projected gravity, q, qdot, last action] per tick, the history of a robot
+that starts an episode filled with its first frame, the velocity command and the raw height scan
+(terrain z minus base z) scaled and clipped by the builder. `ObservationPath.observe` takes those
+inputs and nothing else, so the parity test (tests/python/test_parity.py) can feed it the states,
+maps and commands of a runtime log and compare with what the runtime logged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import tgmp
+import torch
+
+#: Length of the privileged critic extras (tgmp-core `obs::PRIVILEGED_TERMS`).
+PRIVILEGED_DIM = tgmp.PRIVILEGED_DIM
+
+#: The flattened actor history O_t (tgmp-core `obs::HISTORY_DIM`).
+HISTORY_DIM = tgmp.HISTORY_DIM
+
+#: Per-value scale of the privileged extras, from the term table (SI units -> order 1).
+PRIVILEGED_SCALE = np.concatenate([np.full(size, scale) for _, size, scale, _ in tgmp.PRIVILEGED_TERMS])
+
+
+@dataclass
+class EnvObs:
+    """Observations of N robots (float32 torch tensors on the environment's device).
+
+    Attributes:
+        actor: (N, 420) the actor's history O_t = [o_{t-4} .. o_t], scaled and clipped by
+            `tgmp.ObservationBuilder` (docs/specification.md section 2; the runtime's own code).
+        command: (N, 3) velocity command c_t = [v_x, v_y, w_z] as the policy sees it (scaled).
+        height_scan: (N, 63) height scan (`tgmp.HeightScanner.scan`: terrain z minus base z, plus
+            observation noise), clipped and scaled by `ObservationBuilder.height_scan`, row-major
+            (9 x 7, x first).
+        critic: (N, 420 + 3 + 63 + PRIVILEGED_DIM) [O_t, c_t, h_t, privileged extras].
+        expert_state: (N, 64) s_t = [q, qdot, p_ee (4 x 3, root frame)].
+    """
+
+    actor: torch.Tensor
+    command: torch.Tensor
+    height_scan: torch.Tensor
+    critic: torch.Tensor
+    expert_state: torch.Tensor
+
+    @property
+    def proprio(self) -> torch.Tensor:
+        """(N, 423) the exported policy's `proprio` input [O_t, c_t] (docs/specification.md section 5)."""
+        return torch.cat([self.actor, self.command], dim=1)
+
+
+@dataclass
+class ActorFrame:
+    """One tick's actor frame of N robots (float64, SI units, unscaled).
+
+    Attributes:
+        base_ang_vel: (N, 3) base angular velocity, base frame, rad/s (the gyro).
+        projected_gravity: (N, 3) unit gravity in the base frame.
+        q: (N, 26) policy joint positions, rad.
+        qdot: (N, 26) policy joint velocities, rad/s.
+        last_action: (N, 26) the previous action as the robot executed it.
+    """
+
+    base_ang_vel: np.ndarray
+    projected_gravity: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    last_action: np.ndarray
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The five arrays, C-contiguous float64, in the builder's order."""
+        return tuple(
+            np.ascontiguousarray(x, dtype=np.float64)
+            for x in (self.base_ang_vel, self.projected_gravity, self.q, self.qdot, self.last_action)
+        )
+
+
+class ObservationPath:
+    """The policy inputs of N robots, tick by tick.
+
+    Args:
+        num_envs: Number of robots.
+        q0: (26,) the default joint positions the builder subtracts, rad.
+    """
+
+    def __init__(self, num_envs: int, q0: np.ndarray) -> None:
+        self.builder = tgmp.ObservationBuilder(num_envs, q0=np.asarray(q0, dtype=np.float64))
+        self._restart = np.zeros(0, dtype=np.int64)
+
+    def restart(self, ids: np.ndarray) -> None:
+        """Robots ``ids`` start an episode: their history is filled with their next frame."""
+        self._restart = np.union1d(self._restart, ids)
+
+    def observe(
+        self, frame: ActorFrame, command: np.ndarray, raw_scan: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Pushes this tick's frame and returns the policy's inputs.
+
+        Args:
+            frame: The tick's frame.
+            command: (N, 3) velocity commands [v_x, v_y, w_z] (m/s, m/s, rad/s), unscaled.
+            raw_scan: (N, 63) or (N, 9, 7) terrain z minus base z, m.
+
+        Returns:
+            proprio: (N, 423) float64 [O_t, c_t] as the exported policy's `proprio` input.
+            height_scan: (N, 63) float64 scaled and clipped scan.
+        """
+        arrays = frame.arrays()
+        self.builder.push(*arrays)
+        ids = self._restart
+        if ids.size:
+            self.builder.reset(ids.tolist(), *(np.ascontiguousarray(x[ids]) for x in arrays))
+            self._restart = np.zeros(0, dtype=np.int64)
+        proprio = self.builder.proprio(np.ascontiguousarray(command, dtype=np.float64))
+        n = proprio.shape[0]
+        scan = self.builder.height_scan(np.ascontiguousarray(raw_scan, dtype=np.float64).reshape(n, -1))
+        return proprio, scan
+
+
+def scale_privileged(extras: np.ndarray) -> np.ndarray:
+    """The critic's privileged extras (N, PRIVILEGED_DIM) in SI units scaled by the term table and
+    clipped to +-`tgmp.PRIVILEGED_CLIP` (a bound no physical value reaches once scaled)."""
+    return np.clip(extras * PRIVILEGED_SCALE, -tgmp.PRIVILEGED_CLIP, tgmp.PRIVILEGED_CLIP)
