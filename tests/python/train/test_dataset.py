@@ -153,8 +153,25 @@ def test_block_split_spreads_the_held_out_stretches(tmp_path: Path) -> None:
     held_steps = sorted(int(b) for a, b in held.states[:, :2] if a == 0)
     assert held_steps == [s for block in range(4) for s in range(100 * block + 75, 100 * block + 100)]
     assert train.num_steps + held.num_steps == 430
+    # More blocks than the episode can hold: as many as it can (a block needs 65 steps here).
+    _, held = StateTerrainDataset.load(path).split(0.25, HORIZON, blocks=40)
+    assert held.num_episodes == 400 // 65
+
+
+def test_short_clips_hold_out_as_many_blocks_as_they_can(tmp_path: Path) -> None:
+    # Two clips of 9 s and 10 s at 50 Hz (the CMU walks' length), the prior's defaults: 10 % in
+    # 10 blocks of 16-step windows need 161-step blocks, so the clips hold 2 and 3 blocks.
+    path = tmp_path / "data.mcap"
+    write_interleaved(path, [450, 500])
+    train, held = StateTerrainDataset.load(path).split(0.1, 16, blocks=10)
+    assert held.num_episodes == 5
+    assert all(n >= 16 for n in held.episode_lengths) and all(n >= 16 for n in train.episode_lengths)
+    assert train.num_steps + held.num_steps == 950
+    assert 0.09 <= held.num_steps / 950 <= 0.11
+    short = tmp_path / "short.mcap"
+    write_interleaved(short, [12, 30])
     with pytest.raises(DatasetError, match="long enough"):
-        StateTerrainDataset.load(path).split(0.25, HORIZON, blocks=40)
+        StateTerrainDataset.load(short).split(0.1, 16, blocks=10)
 
 
 def test_bad_files_and_bad_steps_are_refused(tmp_path: Path) -> None:

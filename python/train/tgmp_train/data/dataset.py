@@ -391,16 +391,19 @@ class StateTerrainDataset:
     ) -> tuple[StateTerrainDataset, StateTerrainDataset]:
         """Splits every episode in time into training and held-out pieces.
 
-        Each episode is cut into ``blocks`` equal segments and the last ``holdout_fraction`` of
-        every segment is held out (``blocks = 1``: the end of the episode, an extrapolation test;
-        more blocks: held-out stretches spread over the episode, an interpolation test). Pieces
-        become episodes of their own, so no window of one part overlaps the other. Segments too
-        short to give both parts a window of ``horizon`` steps stay in the training part.
+        Each episode is cut into equal segments and the last ``holdout_fraction`` of every
+        segment is held out (one segment: the end of the episode, an extrapolation test; more:
+        held-out stretches spread over the episode, an interpolation test). An episode gets
+        ``blocks`` segments when it is long enough for each to give both parts a window of
+        ``horizon`` steps, else as many as it can hold (at least one), so clips of a few seconds
+        still hold out their end. Pieces become episodes of their own, so no window of one part
+        overlaps the other. An episode too short for even one such segment stays in the training
+        part.
 
         Args:
             holdout_fraction: Fraction of steps held out, in (0, 1).
             horizon: Window length T.
-            blocks: Segments per episode.
+            blocks: Most segments per episode.
 
         Returns:
             ``(train, held_out)``.
@@ -417,7 +420,10 @@ class StateTerrainDataset:
         for start, length, terrain in zip(
             self.episode_starts, self.episode_lengths, self.terrains, strict=True
         ):
-            edges = np.linspace(start, start + length, blocks + 1).round().astype(np.int64)
+            # Shortest segment whose both parts hold a window: cut >= T and n - cut >= T.
+            shortest = int(np.ceil(horizon / min(holdout_fraction, 1.0 - holdout_fraction))) + 1
+            count = int(np.clip(length // shortest, 1, blocks))
+            edges = np.linspace(start, start + length, count + 1).round().astype(np.int64)
             for a, b in zip(edges[:-1], edges[1:], strict=True):
                 n = int(b - a)
                 cut = int(round(n * (1.0 - holdout_fraction)))
