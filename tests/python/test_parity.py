@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import base64
 import json
-import tomllib
 
 import numpy as np
 import onnxruntime as ort
 import pytest
 import tgmp
+import tomllib
 from conftest import ROOT
 from mcap.reader import make_reader
 from tgmp_train.envs import EnvConfig
@@ -119,7 +119,9 @@ def test_the_runtime_and_the_environment_compute_the_same_policy_inputs(recordin
             logged_proprio = np.asarray(m["proprio"], dtype=np.float32)
             logged_scan = np.asarray(m["height_scan"], dtype=np.float32)
             tick = m["tick"]
-            np.testing.assert_array_equal(proprio[0].astype(np.float32), logged_proprio, err_msg=f"tick {tick}")
+            np.testing.assert_array_equal(
+                proprio[0].astype(np.float32), logged_proprio, err_msg=f"tick {tick}"
+            )
             np.testing.assert_array_equal(scan[0].astype(np.float32), logged_scan, err_msg=f"tick {tick}")
             action = np.asarray(m["action"], dtype=np.float32)
             last_action = np.clip(action, -clip, clip).astype(np.float64)
