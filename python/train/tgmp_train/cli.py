@@ -6,6 +6,13 @@
     tgmp-train train-policy --method ours --prior runs/prior/model_20000.pt
     tgmp-train export --checkpoint runs/policy/model_1500.pt --output policy.onnx
     tgmp-train train-policy --recipe walk_flat --runner.log-dir ~/runs/walk   # a shipped recipe
+    tgmp-train retarget --bvh walk.bvh --output walk.pkl
+    tgmp-train collect-motions --motions walk.pkl --terrain-kind flat --out flat.mcap
+    tgmp-train eval --policies ours.onnx amp.onnx --names Ours AMP --output-dir report
+    tgmp-train eval-walking --policy runs/walk/model_500.pt --trials 64
+    tgmp-train sim2sim --policy policy.onnx
+    tgmp-train render --out clip.mp4
+    tgmp-train curves --run-dirs runs/a runs/b --labels A B
 
 Each subcommand parses its configuration dataclass with tyro and calls one function. The training
 subcommands also take ``--recipe NAME_OR_TOML``: a TOML file of config fields (or the name of one
@@ -21,8 +28,14 @@ from typing import Annotated, Any
 import tomllib
 import tyro
 
+from tgmp_train import sim2sim
 from tgmp_train.configs import CollectConfig, ExportConfig, TrainExpertConfig, TrainPolicyConfig
+from tgmp_train.data import collect as motion_collect
+from tgmp_train.data import retarget
+from tgmp_train.envs import render
 from tgmp_train.envs.config import from_dict
+from tgmp_train.eval import report, walking
+from tgmp_train.runners import curves
 from tgmp_train.runners.prior import PriorConfig
 
 #: Recipes shipped with the package.
@@ -39,10 +52,28 @@ Command = (
     | Annotated[PriorConfig, tyro.conf.subcommand("train-prior")]
     | Annotated[TrainPolicyConfig, tyro.conf.subcommand("train-policy")]
     | Annotated[ExportConfig, tyro.conf.subcommand("export")]
+    | Annotated[retarget.RetargetArgs, tyro.conf.subcommand("retarget")]
+    | Annotated[motion_collect.CollectConfig, tyro.conf.subcommand("collect-motions")]
+    | Annotated[report.ReportConfig, tyro.conf.subcommand("eval")]
+    | Annotated[walking.WalkingEvalConfig, tyro.conf.subcommand("eval-walking")]
+    | Annotated[sim2sim.Sim2SimConfig, tyro.conf.subcommand("sim2sim")]
+    | Annotated[render.RenderArgs, tyro.conf.subcommand("render")]
+    | Annotated[curves.CurvesConfig, tyro.conf.subcommand("curves")]
 )
 
+#: The subcommands that are a module's own command, by config class: the handler runs it.
+TOOL_COMMANDS: dict[type, Any] = {
+    retarget.RetargetArgs: retarget.retarget_file,
+    motion_collect.CollectConfig: motion_collect.execute,
+    report.ReportConfig: report.execute,
+    walking.WalkingEvalConfig: walking.execute,
+    sim2sim.Sim2SimConfig: sim2sim.execute,
+    render.RenderArgs: render.execute,
+    curves.CurvesConfig: curves.execute,
+}
 
-def run(command: TrainExpertConfig | CollectConfig | PriorConfig | TrainPolicyConfig | ExportConfig) -> None:
+
+def run(command: Any) -> None:
     """Runs one parsed subcommand.
 
     Args:
@@ -50,7 +81,10 @@ def run(command: TrainExpertConfig | CollectConfig | PriorConfig | TrainPolicyCo
     """
     from tgmp_train.runners import train
 
-    if isinstance(command, TrainExpertConfig):
+    tool = TOOL_COMMANDS.get(type(command))
+    if tool is not None:
+        tool(command)
+    elif isinstance(command, TrainExpertConfig):
         runner = train.build_expert_runner(command)
         runner.learn()
         runner.close()

@@ -348,12 +348,17 @@ def run(cfg: Sim2SimConfig) -> Sim2SimResult:
     return dataclasses.replace(result, runtime_exit=loop.returncode)
 
 
+def execute(cfg: Sim2SimConfig) -> None:
+    """``tgmp-train sim2sim``: runs the episode and prints its figures."""
+    result = run(cfg)
+    for name, value in dataclasses.asdict(result).items():
+        print(f"{name:14s} {value}")
+
+
 def main(args: list[str] | None = None) -> None:
     """Command-line entry point (``python -m tgmp_train.sim2sim``)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    result = run(tyro.cli(Sim2SimConfig, args=args))
-    for name, value in dataclasses.asdict(result).items():
-        print(f"{name:14s} {value}")
+    execute(tyro.cli(Sim2SimConfig, args=args))
 
 
 if __name__ == "__main__":

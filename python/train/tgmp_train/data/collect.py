@@ -182,11 +182,16 @@ def collect(config: CollectConfig) -> int:
     return total
 
 
+def execute(cfg: CollectConfig) -> None:
+    """``tgmp-train collect-motions``: plays the motions and writes the dataset."""
+    steps = collect(cfg)
+    logger.info("wrote %d steps to %s", steps, cfg.out)
+
+
 def main() -> None:
     """Command-line entry point."""
     logging.basicConfig(level=logging.INFO)
-    steps = collect(tyro.cli(CollectConfig))
-    logger.info("wrote %d steps", steps)
+    execute(tyro.cli(CollectConfig))
 
 
 if __name__ == "__main__":

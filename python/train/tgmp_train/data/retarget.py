@@ -21,7 +21,10 @@ The result is a :class:`Motion` with ``local_body_pos`` and ``link_body_list`` f
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
 
 import mink
 import mujoco
@@ -30,11 +33,15 @@ import numpy.typing as npt
 import tgmp
 from scipy.spatial.transform import Rotation
 
-from tgmp_train.data.bvh import BvhMotion
+from tgmp_train.data.bvh import BvhMotion, load_bvh
 from tgmp_train.data.errors import FrameRateError
+from tgmp_train.data.gmr import save_gmr_pickle
 from tgmp_train.data.kuavo_mujoco import BASE_BODY, ROOT_POS, ROOT_QUAT, KuavoMujoco
 from tgmp_train.data.motion import ClampReport, Motion, clamp_to_limits
 from tgmp_train.data.robot import RobotSpec
+from tgmp_train.robot_assets import KUAVO_URDF
+
+logger = logging.getLogger("tgmp_train")
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -380,3 +387,49 @@ def retarget_bvh(
         clamp=clamp,
     )
     return motion, report
+
+
+@dataclass
+class RetargetArgs:
+    """``tgmp-train retarget``: a human BVH clip retargeted to the robot, written as a GMR pickle."""
+
+    bvh: Path
+    """Human motion (BVH)."""
+    output: Path
+    """Robot motion file to write (GMR ``.pkl``), the input of ``collect-motions`` and ``train-expert``."""
+    urdf: Path = KUAVO_URDF
+    """Robot URDF."""
+    scale: float = 1.0
+    """Factor from the BVH's length unit to metres (0.01 for centimetres)."""
+    up_axis: Literal["y", "z"] = "y"
+    """The BVH's up axis."""
+    config: RetargetConfig = field(default_factory=RetargetConfig)
+    """IK settings."""
+
+
+def retarget_file(args: RetargetArgs) -> RetargetReport:
+    """Loads ``args.bvh``, retargets it and writes ``args.output``.
+
+    Returns:
+        The retargeting report (also logged).
+
+    Raises:
+        MotionFormatError: The BVH file is malformed (the message names the file and the problem).
+        FrameRateError: The requested frame rate is above the BVH's.
+    """
+    bvh = load_bvh(args.bvh, scale=args.scale, up_axis=args.up_axis)
+    motion, report = retarget_bvh(bvh, RobotSpec.from_urdf(args.urdf), args.config)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    save_gmr_pickle(motion, args.output)
+    logger.info(
+        "wrote %s: %d frames at %.1f Hz; ankle error mean %.3f m (max %.3f m), wrist %.3f m; "
+        "%d joint values clamped to their limits",
+        args.output,
+        motion.num_frames,
+        motion.fps,
+        report.foot_error_mean,
+        report.foot_error_max,
+        report.wrist_error_mean,
+        report.clamp.values_clamped,
+    )
+    return report

@@ -111,15 +111,19 @@ def write_frames(frames: list[np.ndarray], out: Path, fps: float) -> None:
         Image.fromarray(frame).save(out / f"frame_{k:05d}.png")
 
 
-def main() -> None:
-    """Entry point: parse `RenderArgs`, roll out, write the video or frames."""
-    args = tyro.cli(RenderArgs)
+def execute(args: RenderArgs) -> None:
+    """``tgmp-train render``: roll out, write the video or frames."""
     env = KuavoEnv(args.env, evaluation=args.evaluation)
     policy = torch.jit.load(str(args.policy)) if args.policy is not None else None
     frames = render_rollout(env, args.seconds, args.width, args.height, policy)
     write_frames(frames, args.out, 1.0 / env.dt)
     env.close()
     print(f"wrote {len(frames)} frames to {args.out}")
+
+
+def main() -> None:
+    """Entry point: parse `RenderArgs` and run `execute`."""
+    execute(tyro.cli(RenderArgs))
 
 
 if __name__ == "__main__":

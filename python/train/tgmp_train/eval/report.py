@@ -377,7 +377,11 @@ def main(argv: Sequence[str] | None = None) -> ReportFiles:
     Returns:
         The files written.
     """
-    cfg = tyro.cli(ReportConfig, args=argv)
+    return execute(tyro.cli(ReportConfig, args=argv))
+
+
+def execute(cfg: ReportConfig) -> ReportFiles:
+    """``tgmp-train eval``: evaluates, writes the report, prints where it went."""
     files = run_report(cfg)
     print(f"wrote {files.markdown}, {files.results} and {len(files.figures)} figures")
     return files

@@ -169,9 +169,8 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
     return results
 
 
-def main() -> None:
-    """Command-line entry point: prints one line per command and the verdict."""
-    cfg = tyro.cli(WalkingEvalConfig)
+def execute(cfg: WalkingEvalConfig) -> None:
+    """``tgmp-train eval-walking``: prints one line per command and the verdict."""
     results = evaluate(cfg)
     for name, r in results.items():
         print(
@@ -190,6 +189,11 @@ def main() -> None:
             "commands": {k: asdict(v) for k, v in results.items()},
         }
         cfg.output.write_text(json.dumps(payload, indent=2) + "\n")
+
+
+def main() -> None:
+    """Command-line entry point."""
+    execute(tyro.cli(WalkingEvalConfig))
 
 
 if __name__ == "__main__":

@@ -109,11 +109,15 @@ def plot(cfg: CurvesConfig) -> dict[str, tuple[float, float]]:
     return summary
 
 
-def main() -> None:
-    """Command-line entry point: plots and prints ``tag: first -> last``."""
-    cfg = tyro.cli(CurvesConfig)
+def execute(cfg: CurvesConfig) -> None:
+    """``tgmp-train curves``: plots and prints ``tag: first -> last``."""
     for tag, (first, last) in plot(cfg).items():
         print(f"{tag}: {first:.4g} -> {last:.4g}")
+
+
+def main() -> None:
+    """Command-line entry point."""
+    execute(tyro.cli(CurvesConfig))
 
 
 if __name__ == "__main__":
