@@ -15,6 +15,10 @@
 //! state-timeout-s = 0.05
 //! stale-map-action = "stand"   # or "damp"
 //! ```
+//!
+//! Every safety threshold has an upper bound as well as a lower one (the `MAX_*` constants):
+//! a value that would switch a check off in practice (`state-timeout-s = 1e6`, `max-tilt-rad =
+//! 4`) is an error naming the key, not a silently disabled check.
 
 use std::path::{Path, PathBuf};
 
@@ -52,6 +56,16 @@ pub enum ConfigError {
         value: String,
         /// What is allowed.
         reason: &'static str,
+    },
+    /// A value is above its upper bound (a `MAX_*` constant of this module).
+    #[error("invalid config value {key} = {value}: must be at most {max}")]
+    TooLarge {
+        /// The dotted key.
+        key: &'static str,
+        /// The value.
+        value: f64,
+        /// The bound.
+        max: f64,
     },
 }
 
@@ -169,24 +183,64 @@ pub enum StaleMapAction {
     Damp,
 }
 
-/// Safety thresholds and fault responses.
+/// Largest `safety.state-timeout-s`, s.
+pub const MAX_STATE_TIMEOUT_S: f64 = 0.5;
+/// Largest `safety.map-timeout-s`, s.
+pub const MAX_MAP_TIMEOUT_S: f64 = 2.0;
+/// Largest `safety.operator-timeout-s`, s.
+pub const MAX_OPERATOR_TIMEOUT_S: f64 = 5.0;
+/// Largest `safety.robot-command-timeout-s`, s (its smallest is one policy period).
+pub const MAX_ROBOT_COMMAND_TIMEOUT_S: f64 = 0.5;
+/// Largest `safety.max-tilt-rad`, rad (57 degrees).
+pub const MAX_TILT_RAD: f64 = 1.0;
+/// Largest component of `safety.max-velocity-command` (m/s or rad/s).
+pub const MAX_VELOCITY_COMMAND: f64 = 3.0;
+/// Largest `safety.joint-limit-margin-rad`, rad.
+pub const MAX_JOINT_LIMIT_MARGIN_RAD: f64 = 0.5;
+/// Largest `safety.effort-limit-fraction` (the URDF effort limit itself).
+pub const MAX_EFFORT_LIMIT_FRACTION: f64 = 1.0;
+/// Largest `safety.max-missed-deadlines`.
+pub const MAX_MISSED_DEADLINES: u32 = 50;
+/// Largest `perception.stale-after-s`, s.
+pub const MAX_PERCEPTION_STALE_S: f64 = 2.0;
+
+/// Safety thresholds and fault responses. Each threshold lies in a bounded range (the `MAX_*`
+/// constants of this module); a value outside it is an error naming the key.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
 pub struct SafetyConfig {
-    /// Watchdog: the longest time without a new robot state before damping, s.
+    /// Watchdog: the longest time without a fresh robot state before damping, s, in
+    /// (0, [`MAX_STATE_TIMEOUT_S`]]. A state is fresh when both its `sequence` and its `time_ns`
+    /// advance: a driver repeating one state is as silent as a dead one.
     pub state_timeout_s: f64,
-    /// The oldest elevation map the policy may walk on, s (receive-time based).
+    /// The oldest elevation map the policy may walk on, s (receive-time based), in
+    /// (0, [`MAX_MAP_TIMEOUT_S`]].
     pub map_timeout_s: f64,
     /// What to do when the map is stale (or its patch holds unknown cells) while walking.
     pub stale_map_action: StaleMapAction,
-    /// Largest tilt of the base from upright (angle between base z and world z), rad.
+    /// Operator timeout: the longest time without an operator command, once one has been
+    /// received, before the velocity command drops to zero and a walking robot stands, s, in
+    /// (0, [`MAX_OPERATOR_TIMEOUT_S`]].
+    pub operator_timeout_s: f64,
+    /// The robot side's command watchdog (docs/specification.md section 6): a robot driver that
+    /// gets no fresh command (advancing `sequence`) within this time damps its motors (zero kp,
+    /// `gains.damping-kd`), s; more than one policy period, at most
+    /// [`MAX_ROBOT_COMMAND_TIMEOUT_S`].
+    pub robot_command_timeout_s: f64,
+    /// Consecutive ticks whose command went out more than one policy period after the tick's
+    /// scheduled time that send the robot to damping, in 1..=[`MAX_MISSED_DEADLINES`].
+    pub max_missed_deadlines: u32,
+    /// Largest tilt of the base from upright (angle between base z and world z), rad, in
+    /// (0, [`MAX_TILT_RAD`]].
     pub max_tilt_rad: f64,
-    /// Largest magnitude of each velocity-command component `[v_x, v_y, w_z]` (m/s, m/s, rad/s);
-    /// larger commands are clamped.
+    /// Largest magnitude of each velocity-command component `[v_x, v_y, w_z]` (m/s, m/s, rad/s),
+    /// each in [0, [`MAX_VELOCITY_COMMAND`]]; larger commands are clamped.
     pub max_velocity_command: [f64; 3],
-    /// Margin kept inside the URDF position limits when clamping targets, rad.
+    /// Margin kept inside the URDF position limits when clamping targets, rad, in
+    /// [0, [`MAX_JOINT_LIMIT_MARGIN_RAD`]].
     pub joint_limit_margin_rad: f64,
-    /// Fraction of the URDF effort limit the PD torque may reach before targets are clamped.
+    /// Fraction of the URDF effort limit the PD torque may reach before targets are clamped, in
+    /// (0, [`MAX_EFFORT_LIMIT_FRACTION`]].
     pub effort_limit_fraction: f64,
 }
 
@@ -196,6 +250,9 @@ impl Default for SafetyConfig {
             state_timeout_s: 0.05,
             map_timeout_s: 0.5,
             stale_map_action: StaleMapAction::Stand,
+            operator_timeout_s: 1.0,
+            robot_command_timeout_s: 0.1,
+            max_missed_deadlines: 5,
             max_tilt_rad: 0.8,
             max_velocity_command: [1.0, 0.5, 1.0],
             joint_limit_margin_rad: 0.0,
@@ -290,6 +347,10 @@ impl Default for LogConfig {
 pub struct PerceptionConfig {
     /// Rate at which the elevation map is published, Hz.
     pub publish_hz: f64,
+    /// The process publishes no map while its newest fused LiDAR frame is older than this, s,
+    /// in (0, [`MAX_PERCEPTION_STALE_S`]]: a frozen sensor leaves the runtime without a fresh
+    /// map (`safety.stale-map-action`) instead of a republished old one.
+    pub stale_after_s: f64,
     /// The elevation map (`tgmp_perception::ElevationMapConfig`, table `[perception.map]`);
     /// its cell count must fit one message (`GRID_CAPACITY`).
     pub map: ElevationMapConfig,
@@ -299,6 +360,7 @@ impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {
             publish_hz: 20.0,
+            stale_after_s: 0.5,
             map: ElevationMapConfig::default(),
         }
     }
@@ -388,6 +450,16 @@ impl RuntimeConfig {
                 })
             }
         }
+        fn below(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
+            if v > max {
+                return Err(ConfigError::TooLarge { key, value: v, max });
+            }
+            Ok(())
+        }
+        fn at_most(key: &'static str, v: f64, max: f64) -> Result<(), ConfigError> {
+            positive(key, v)?;
+            below(key, v, max)
+        }
         positive("rates.policy-hz", self.rates.policy_hz)?;
         if self.rates.status_every_ticks == 0 {
             return Err(ConfigError::Value {
@@ -409,19 +481,52 @@ impl RuntimeConfig {
                 reason: "must be finite",
             });
         }
-        positive("safety.state-timeout-s", self.safety.state_timeout_s)?;
-        positive("safety.map-timeout-s", self.safety.map_timeout_s)?;
-        positive("safety.max-tilt-rad", self.safety.max_tilt_rad)?;
-        for v in self.safety.max_velocity_command {
-            non_negative("safety.max-velocity-command", v)?;
-        }
-        non_negative(
-            "safety.joint-limit-margin-rad",
-            self.safety.joint_limit_margin_rad,
+        let s = &self.safety;
+        at_most(
+            "safety.state-timeout-s",
+            s.state_timeout_s,
+            MAX_STATE_TIMEOUT_S,
         )?;
-        positive(
+        at_most("safety.map-timeout-s", s.map_timeout_s, MAX_MAP_TIMEOUT_S)?;
+        at_most(
+            "safety.operator-timeout-s",
+            s.operator_timeout_s,
+            MAX_OPERATOR_TIMEOUT_S,
+        )?;
+        at_most(
+            "safety.robot-command-timeout-s",
+            s.robot_command_timeout_s,
+            MAX_ROBOT_COMMAND_TIMEOUT_S,
+        )?;
+        if s.robot_command_timeout_s <= self.policy_dt() {
+            return Err(ConfigError::Value {
+                key: "safety.robot-command-timeout-s",
+                value: s.robot_command_timeout_s.to_string(),
+                reason: "must be longer than one policy period (1 / rates.policy-hz)",
+            });
+        }
+        if !(1..=MAX_MISSED_DEADLINES).contains(&s.max_missed_deadlines) {
+            return Err(ConfigError::Value {
+                key: "safety.max-missed-deadlines",
+                value: s.max_missed_deadlines.to_string(),
+                reason: "must be in 1..=50",
+            });
+        }
+        at_most("safety.max-tilt-rad", s.max_tilt_rad, MAX_TILT_RAD)?;
+        for v in s.max_velocity_command {
+            non_negative("safety.max-velocity-command", v)?;
+            below("safety.max-velocity-command", v, MAX_VELOCITY_COMMAND)?;
+        }
+        non_negative("safety.joint-limit-margin-rad", s.joint_limit_margin_rad)?;
+        below(
+            "safety.joint-limit-margin-rad",
+            s.joint_limit_margin_rad,
+            MAX_JOINT_LIMIT_MARGIN_RAD,
+        )?;
+        at_most(
             "safety.effort-limit-fraction",
-            self.safety.effort_limit_fraction,
+            s.effort_limit_fraction,
+            MAX_EFFORT_LIMIT_FRACTION,
         )?;
         positive("height-scan.resolution", self.height_scan.resolution)?;
         if !(self.height_scan.x_min.is_finite() && self.height_scan.y_min.is_finite()) {
@@ -447,6 +552,11 @@ impl RuntimeConfig {
         }
         positive("log.max-chunk-age-s", self.log.max_chunk_age_s)?;
         positive("perception.publish-hz", self.perception.publish_hz)?;
+        at_most(
+            "perception.stale-after-s",
+            self.perception.stale_after_s,
+            MAX_PERCEPTION_STALE_S,
+        )?;
         let cells = self
             .perception
             .map
@@ -551,6 +661,40 @@ mod tests {
             RuntimeConfig::from_toml_str("[perception.map]\nlength-x = 20.0\nlength-y = 20.0")
                 .unwrap_err();
         assert!(err.to_string().contains("perception.map"), "{err}");
+    }
+
+    #[test]
+    fn safety_thresholds_have_upper_bounds_that_name_their_key() {
+        for (table, key, value) in [
+            ("safety", "state-timeout-s", "1e6"),
+            ("safety", "map-timeout-s", "10.0"),
+            ("safety", "operator-timeout-s", "60.0"),
+            ("safety", "robot-command-timeout-s", "2.0"),
+            ("safety", "robot-command-timeout-s", "0.01"),
+            ("safety", "max-missed-deadlines", "0"),
+            ("safety", "max-missed-deadlines", "1000"),
+            ("safety", "max-tilt-rad", "4.0"),
+            ("safety", "max-velocity-command", "[1.0, 9.0, 1.0]"),
+            ("safety", "joint-limit-margin-rad", "1.0"),
+            ("safety", "effort-limit-fraction", "1.5"),
+            ("perception", "stale-after-s", "30.0"),
+        ] {
+            let text = format!("[{table}]\n{key} = {value}\n");
+            let err = RuntimeConfig::from_toml_str(&text).unwrap_err();
+            assert!(
+                matches!(
+                    err,
+                    ConfigError::Value { .. } | ConfigError::TooLarge { .. }
+                ),
+                "{text}: {err}"
+            );
+            assert!(err.to_string().contains(&format!("{table}.{key}")), "{err}");
+        }
+        let at_bounds = format!(
+            "[safety]\nstate-timeout-s = {MAX_STATE_TIMEOUT_S}\nmax-tilt-rad = {MAX_TILT_RAD}\n\
+             operator-timeout-s = {MAX_OPERATOR_TIMEOUT_S}\nmax-missed-deadlines = {MAX_MISSED_DEADLINES}\n"
+        );
+        RuntimeConfig::from_toml_str(&at_bounds).unwrap();
     }
 
     #[test]
