@@ -129,6 +129,8 @@ struct Settings {
     stand_duration_s: f64,
     state_timeout_ns: u64,
     map_timeout_ns: u64,
+    operator_timeout_ns: u64,
+    max_missed_deadlines: u32,
     max_tilt: f64,
     max_velocity: [f64; COMMAND_DIM],
     clamp: ClampOptions,
@@ -152,7 +154,9 @@ pub struct Controller<P> {
     state_received_ns: Option<u64>,
     state_fault: bool,
     velocity: [f64; COMMAND_DIM],
+    operator_received_ns: Option<u64>,
     operator_fault: bool,
+    missed_deadlines: u32,
     pending_request: OperatorRequest,
     bad_request: bool,
     stand_from: [f64; NUM_ACTIONS],
@@ -195,6 +199,8 @@ impl<P: ActionSource> Controller<P> {
             stand_duration_s: config.gains.stand_duration_s,
             state_timeout_ns: (config.safety.state_timeout_s * NS_PER_S) as u64,
             map_timeout_ns: (config.safety.map_timeout_s * NS_PER_S) as u64,
+            operator_timeout_ns: (config.safety.operator_timeout_s * NS_PER_S) as u64,
+            max_missed_deadlines: config.safety.max_missed_deadlines,
             max_tilt: config.safety.max_tilt_rad,
             max_velocity: config.safety.max_velocity_command,
             clamp: ClampOptions {
@@ -222,7 +228,9 @@ impl<P: ActionSource> Controller<P> {
             state_received_ns: None,
             state_fault: false,
             velocity: [0.0; COMMAND_DIM],
+            operator_received_ns: None,
             operator_fault: false,
+            missed_deadlines: 0,
             pending_request: OperatorRequest::None,
             bad_request: false,
             stand_from: q0,
@@ -250,30 +258,41 @@ impl<P: ActionSource> Controller<P> {
         self.status.log_drops = drops;
     }
 
-    /// Records the loop's timing of the previous tick (published in the status).
+    /// Records the loop's timing of the previous tick (published in the status): its duration
+    /// and whether its command went out more than one period after its scheduled time.
+    /// `safety.max-missed-deadlines` consecutive misses raise `DEADLINE_MISSED` at the next tick.
     pub fn record_timing(&mut self, tick_ns: u64, deadline_missed: bool) {
         self.status.last_tick_ns = tick_ns;
         self.status.max_tick_ns = self.status.max_tick_ns.max(tick_ns);
         self.status.deadline_misses += u64::from(deadline_missed);
+        self.missed_deadlines = if deadline_missed {
+            self.missed_deadlines.saturating_add(1)
+        } else {
+            0
+        };
     }
 
     /// The command to send when the runtime stops: damping at the latest measured pose.
     pub fn shutdown_command(&mut self, now_ns: u64) -> RobotCommand {
-        let c = &mut self.command;
-        c.time_ns = now_ns;
-        c.sequence += 1;
-        c.mode = MotorMode::Damping as u32;
-        c.q_target = self.state.q;
-        c.qdot_target = [0.0; NUM_MOTORS];
-        c.kp = [0.0; NUM_MOTORS];
-        c.kd = [self.settings.damping_kd; NUM_MOTORS];
-        c.tau_ff = [0.0; NUM_MOTORS];
-        *c
+        self.command = safety::damping_command(
+            &self.state.q,
+            self.settings.damping_kd,
+            now_ns,
+            self.command.sequence + 1,
+        );
+        self.command
     }
 
     /// Takes a robot state received at `now_ns`. A state with a NaN or infinity raises the
-    /// `NONFINITE_STATE` fault and is not used; the watchdog is fed only by finite states.
+    /// `NONFINITE_STATE` fault and is not used. A state whose `sequence` or `time_ns` does not
+    /// advance past the last used one (a driver repeating one state, or restarted) is ignored.
+    /// The watchdog is fed only by fresh finite states.
     pub fn on_state(&mut self, state: &RobotState, now_ns: u64) {
+        let fresh = self.state_received_ns.is_none()
+            || (state.sequence > self.state.sequence && state.time_ns > self.state.time_ns);
+        if !fresh {
+            return;
+        }
         if safety::state_is_finite(state) {
             self.state = *state;
             self.state_received_ns = Some(now_ns);
@@ -289,9 +308,12 @@ impl<P: ActionSource> Controller<P> {
         self.terrain.update(map, now_ns);
     }
 
-    /// Takes an operator command. A non-finite velocity raises `NONFINITE_OPERATOR` and zeroes
-    /// the command; an unknown request raises `BAD_REQUEST` and is ignored.
-    pub fn on_operator(&mut self, command: &OperatorCommand, _now_ns: u64) {
+    /// Takes an operator command received at `now_ns`. A non-finite velocity raises
+    /// `NONFINITE_OPERATOR` and zeroes the command; an unknown request raises `BAD_REQUEST` and
+    /// is ignored. Once a command has been received, `safety.operator-timeout-s` without another
+    /// one raises `OPERATOR_TIMEOUT` and zeroes the velocity command.
+    pub fn on_operator(&mut self, command: &OperatorCommand, now_ns: u64) {
+        self.operator_received_ns = Some(now_ns);
         if safety::operator_is_finite(command) {
             self.operator_fault = false;
             for k in 0..COMMAND_DIM {
@@ -330,6 +352,16 @@ impl<P: ActionSource> Controller<P> {
         }
         if self.operator_fault {
             faults |= fault::NONFINITE_OPERATOR;
+        }
+        if self
+            .operator_received_ns
+            .is_some_and(|t| now_ns.saturating_sub(t) > self.settings.operator_timeout_ns)
+        {
+            faults |= fault::OPERATOR_TIMEOUT;
+            self.velocity = [0.0; COMMAND_DIM];
+        }
+        if self.missed_deadlines >= self.settings.max_missed_deadlines {
+            faults |= fault::DEADLINE_MISSED;
         }
         if std::mem::take(&mut self.bad_request) {
             faults |= fault::BAD_REQUEST;

@@ -1,7 +1,8 @@
-//! Safety checks of the control path: finiteness of inputs and outputs, base attitude, and the
-//! clamping of joint targets to position and effort limits. Pure functions, no allocation.
+//! Safety checks of the control path: finiteness of inputs and outputs, base attitude, the
+//! clamping of joint targets to position and effort limits, and the robot side's command
+//! watchdog. Pure functions, no allocation.
 
-use crate::msg::{NUM_MOTORS, OperatorCommand, RobotState};
+use crate::msg::{MotorMode, NUM_MOTORS, OperatorCommand, RobotCommand, RobotState};
 use crate::robot::MotorLimit;
 
 /// True when every number of the robot state the runtime reads is finite (the base estimate only
@@ -27,6 +28,70 @@ pub fn operator_is_finite(c: &OperatorCommand) -> bool {
 
 /// The base-frame functions of tgmp-core, which the training environment uses too.
 pub use tgmp_core::obs::base::{projected_gravity, tilt};
+
+/// The damping command: `tau = -kd qdot` on every motor (zero kp, zero targets but the measured
+/// position `q`, which damping ignores). What the runtime sends when it stops and what a robot
+/// driver applies when its [`CommandWatchdog`] expires.
+pub fn damping_command(
+    q: &[f64; NUM_MOTORS],
+    kd: f64,
+    time_ns: u64,
+    sequence: u64,
+) -> RobotCommand {
+    RobotCommand {
+        time_ns,
+        sequence,
+        q_target: *q,
+        qdot_target: [0.0; NUM_MOTORS],
+        kp: [0.0; NUM_MOTORS],
+        kd: [kd; NUM_MOTORS],
+        tau_ff: [0.0; NUM_MOTORS],
+        mode: MotorMode::Damping as u32,
+        reserved: 0,
+    }
+}
+
+/// The robot side's command watchdog (docs/specification.md section 6), for a robot driver or
+/// simulator bridge: it is fed every received command with the driver's receive time and says,
+/// each control cycle, whether the latest command may still be applied.
+///
+/// Once a command has arrived, the watchdog expires when no fresh one (a `sequence` above the
+/// last fresh one) arrived within `safety.robot-command-timeout-s`; the driver then damps
+/// ([`damping_command`] with `gains.damping-kd`) until a fresh command arrives. Before the first
+/// command the motors stay passive, as the runtime commands them then.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandWatchdog {
+    timeout_ns: u64,
+    last: Option<(u64, u64)>,
+}
+
+impl CommandWatchdog {
+    /// A watchdog with the given timeout, s (`safety.robot-command-timeout-s`).
+    pub fn new(timeout_s: f64) -> Self {
+        Self {
+            timeout_ns: (timeout_s * 1e9) as u64,
+            last: None,
+        }
+    }
+
+    /// Takes a command received at `now_ns`; returns whether it is fresh (only fresh commands
+    /// feed the watchdog and may be applied).
+    pub fn on_command(&mut self, command: &RobotCommand, now_ns: u64) -> bool {
+        let fresh = self
+            .last
+            .is_none_or(|(sequence, _)| command.sequence > sequence);
+        if fresh {
+            self.last = Some((command.sequence, now_ns));
+        }
+        fresh
+    }
+
+    /// True when a command has arrived but no fresh one within the timeout before `now_ns`.
+    pub fn expired(&self, now_ns: u64) -> bool {
+        self.last
+            .is_some_and(|(_, t)| now_ns.saturating_sub(t) > self.timeout_ns)
+    }
+}
 
 /// How many targets a clamp changed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -120,6 +185,33 @@ mod tests {
         assert!(operator_is_finite(&c));
         c.velocity[1] = f64::NEG_INFINITY;
         assert!(!operator_is_finite(&c));
+    }
+
+    #[test]
+    fn the_command_watchdog_expires_without_fresh_commands() {
+        let mut w = CommandWatchdog::new(0.1);
+        assert!(
+            !w.expired(10_000_000_000),
+            "not armed before the first command"
+        );
+        let mut c = RobotCommand {
+            sequence: 5,
+            ..RobotCommand::default()
+        };
+        assert!(w.on_command(&c, 1_000_000_000));
+        assert!(!w.expired(1_100_000_000));
+        assert!(w.expired(1_100_000_001));
+        assert!(
+            !w.on_command(&c, 1_050_000_000),
+            "a repeated command is not fresh"
+        );
+        assert!(w.expired(1_100_000_001));
+        c.sequence = 6;
+        assert!(w.on_command(&c, 1_200_000_000));
+        assert!(!w.expired(1_250_000_000));
+        let d = damping_command(&[0.5; NUM_MOTORS], 3.0, 7, 8);
+        assert_eq!(d.mode, MotorMode::Damping as u32);
+        assert_eq!((d.kp, d.kd), ([0.0; NUM_MOTORS], [3.0; NUM_MOTORS]));
     }
 
     #[test]

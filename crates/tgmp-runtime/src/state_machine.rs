@@ -4,11 +4,12 @@
 //! present, faults active, operator request, stand progress) and [`StateMachine::step`] answers
 //! with at most one [`Transition`]. Priorities, highest first:
 //!
-//! 1. a damping fault (watchdog, non-finite state or action, attitude, policy error) damps from
-//!    any mode except `WaitForRobot` (which is already passive);
+//! 1. a damping fault (watchdog, non-finite state or action, attitude, policy error, missed
+//!    deadlines) damps from any mode except `WaitForRobot` (which is already passive);
 //! 2. an operator `Damp` request damps;
 //! 3. while walking, a map fault (stale map or unknown cells under the scan) stands or damps as
-//!    configured, and a non-finite operator command stands;
+//!    configured, and a non-finite operator command or a silent operator (operator timeout)
+//!    stands;
 //! 4. operator `Stop` (walking -> standing) and `Start` (standing, complete -> walking;
 //!    damping or waiting with a healthy robot -> standing);
 //! 5. automatic progress: stand at the first healthy state (`auto-stand`), walk once standing is
@@ -19,7 +20,7 @@ use crate::msg::OperatorRequest;
 
 /// Fault bits, as published in `RuntimeStatus::active_faults` and `seen_faults`.
 pub mod fault {
-    /// No robot state within `safety.state-timeout-s`.
+    /// No fresh robot state (advancing sequence and time) within `safety.state-timeout-s`.
     pub const STATE_TIMEOUT: u64 = 1 << 0;
     /// NaN or infinity in the robot state.
     pub const NONFINITE_STATE: u64 = 1 << 1;
@@ -41,15 +42,26 @@ pub mod fault {
     pub const POLICY_ERROR: u64 = 1 << 9;
     /// An operator request with an unknown value (ignored).
     pub const BAD_REQUEST: u64 = 1 << 10;
+    /// No operator command within `safety.operator-timeout-s` since the last one (the velocity
+    /// command is zero while it lasts).
+    pub const OPERATOR_TIMEOUT: u64 = 1 << 11;
+    /// `safety.max-missed-deadlines` consecutive ticks sent their command late.
+    pub const DEADLINE_MISSED: u64 = 1 << 12;
 
     /// Faults that send the robot to damping from any active mode.
-    pub const DAMPING: u64 =
-        STATE_TIMEOUT | NONFINITE_STATE | NONFINITE_ACTION | ATTITUDE | POLICY_ERROR;
+    pub const DAMPING: u64 = STATE_TIMEOUT
+        | NONFINITE_STATE
+        | NONFINITE_ACTION
+        | ATTITUDE
+        | POLICY_ERROR
+        | DEADLINE_MISSED;
+    /// Operator faults: a walking robot stands, a standing one does not start walking.
+    pub const OPERATOR: u64 = NONFINITE_OPERATOR | OPERATOR_TIMEOUT;
     /// Faults of the terrain input, handled by `safety.stale-map-action` while walking.
     pub const MAP: u64 = MAP_STALE | MAP_UNKNOWN;
 
     /// Names of the fault bits, in bit order.
-    pub const NAMES: [(u64, &str); 11] = [
+    pub const NAMES: [(u64, &str); 13] = [
         (STATE_TIMEOUT, "state_timeout"),
         (NONFINITE_STATE, "nonfinite_state"),
         (NONFINITE_OPERATOR, "nonfinite_operator"),
@@ -61,6 +73,8 @@ pub mod fault {
         (TORQUE_CLAMPED, "torque_clamped"),
         (POLICY_ERROR, "policy_error"),
         (BAD_REQUEST, "bad_request"),
+        (OPERATOR_TIMEOUT, "operator_timeout"),
+        (DEADLINE_MISSED, "deadline_missed"),
     ];
 
     /// The names of the bits set in `bits`.
@@ -133,6 +147,8 @@ pub enum TransitionReason {
     MapFault = 7,
     /// A non-finite operator command while walking.
     OperatorFault = 8,
+    /// No operator command within `safety.operator-timeout-s` while walking.
+    OperatorTimeout = 9,
 }
 
 impl TransitionReason {
@@ -148,6 +164,7 @@ impl TransitionReason {
             Self::Fault => "fault",
             Self::MapFault => "map_fault",
             Self::OperatorFault => "operator_fault",
+            Self::OperatorTimeout => "operator_timeout",
         }
     }
 }
@@ -247,11 +264,14 @@ impl StateMachine {
             Walking if e.faults & fault::NONFINITE_OPERATOR != 0 => {
                 Some((Standing, R::OperatorFault))
             }
+            Walking if e.faults & fault::OPERATOR_TIMEOUT != 0 => {
+                Some((Standing, R::OperatorTimeout))
+            }
             Walking if e.request == OperatorRequest::Stop => Some((Standing, R::OperatorStop)),
             Walking => None,
             Standing if !e.stand_complete || map_fault => None,
             Standing if e.request == OperatorRequest::Start => Some((Walking, R::OperatorStart)),
-            Standing if self.options.auto_walk && e.faults & fault::NONFINITE_OPERATOR == 0 => {
+            Standing if self.options.auto_walk && e.faults & fault::OPERATOR == 0 => {
                 Some((Walking, R::StandComplete))
             }
             Standing => None,
@@ -403,6 +423,7 @@ mod tests {
             fault::NONFINITE_ACTION,
             fault::ATTITUDE,
             fault::POLICY_ERROR,
+            fault::DEADLINE_MISSED,
         ] {
             for mode in [Mode::Standing, Mode::Walking] {
                 let mut sm = machine_in(mode, options(true, true, StaleMapAction::Stand));
@@ -508,6 +529,38 @@ mod tests {
             ..healthy()
         };
         assert_eq!(sm.step(&e), None, "and auto-walk waits for a clean command");
+    }
+
+    #[test]
+    fn a_silent_operator_stops_walking_and_keeps_auto_walk_waiting() {
+        let mut sm = machine_in(Mode::Walking, options(true, true, StaleMapAction::Damp));
+        let silent = Events {
+            faults: fault::OPERATOR_TIMEOUT,
+            stand_complete: true,
+            ..healthy()
+        };
+        let t = sm.step(&silent).unwrap();
+        assert_eq!(
+            (t.from, t.to, t.reason, t.faults),
+            (
+                Mode::Walking,
+                Mode::Standing,
+                TransitionReason::OperatorTimeout,
+                fault::OPERATOR_TIMEOUT
+            )
+        );
+        assert_eq!(
+            sm.step(&silent),
+            None,
+            "no auto-walk while the operator is silent"
+        );
+        let t = sm
+            .step(&Events {
+                stand_complete: true,
+                ..healthy()
+            })
+            .unwrap();
+        assert_eq!(t.to, Mode::Walking, "walks again once the operator is back");
     }
 
     #[test]

@@ -1,6 +1,7 @@
 use super::*;
 use crate::config::StaleMapAction;
 use crate::robot::tests::kuavo_limits;
+use crate::state_machine::TransitionReason;
 
 /// A stand-in policy: returns `action` (and counts its calls).
 struct Fixed {
@@ -353,4 +354,86 @@ fn the_head_is_held_at_the_contracts_pitch() {
         assert_eq!(ctl.mode(), Mode::Standing);
         assert_eq!(out.q_target[NUM_ACTIONS..], [0.0, pitch]);
     }
+}
+
+#[test]
+fn a_silent_operator_zeroes_the_velocity_and_stands() {
+    let cfg = config(true, StaleMapAction::Stand);
+    let (mut ctl, t) = walking(&cfg, [0.0; NUM_ACTIONS]);
+    let cmd = OperatorCommand {
+        velocity: [0.5, 0.0, 0.0],
+        ..OperatorCommand::default()
+    };
+    ctl.on_operator(&cmd, t);
+    let timeout = (cfg.safety.operator_timeout_s * 1e9) as u64;
+    let mut now = t;
+    while ctl.mode() == Mode::Walking {
+        now = run(&mut ctl, now, 1);
+        assert!(
+            now - t <= timeout + DT_NS,
+            "still walking after {} ns",
+            now - t
+        );
+    }
+    assert!(now - t > timeout, "stood after {} ns", now - t);
+    let status = ctl.status();
+    assert_eq!(status.last_reason, TransitionReason::OperatorTimeout as u32);
+    assert!(status.active_faults & fault::OPERATOR_TIMEOUT != 0);
+    assert_eq!(ctl.velocity, [0.0; COMMAND_DIM]);
+    // Auto-walk waits for the operator; a fresh command walks again.
+    let now = run(&mut ctl, now, 10);
+    assert_eq!(ctl.mode(), Mode::Standing);
+    ctl.on_operator(&cmd, now);
+    run(&mut ctl, now, 1);
+    assert_eq!(ctl.mode(), Mode::Walking);
+}
+
+#[test]
+fn a_repeated_state_is_as_silent_as_no_state() {
+    let cfg = config(true, StaleMapAction::Stand);
+    let (mut ctl, last) = walking(&cfg, [0.0; NUM_ACTIONS]);
+    let frozen = state(last);
+    let mut t = last;
+    while ctl.mode() == Mode::Walking {
+        t += DT_NS;
+        ctl.on_state(&frozen, t);
+        ctl.on_map(&flat_map(), t);
+        ctl.tick(t, DT);
+        assert!(
+            t - last < 1_000_000_000,
+            "a frozen driver still feeds the watchdog"
+        );
+    }
+    assert_eq!(ctl.mode(), Mode::Damping);
+    assert!(ctl.status().active_faults & fault::STATE_TIMEOUT != 0);
+    // A state whose sequence advances but whose time does not is no fresher.
+    let mut stamp = frozen;
+    stamp.sequence += 100;
+    ctl.on_state(&stamp, t + DT_NS);
+    ctl.tick(t + DT_NS, DT);
+    assert!(ctl.status().active_faults & fault::STATE_TIMEOUT != 0);
+}
+
+#[test]
+fn consecutive_missed_deadlines_damp() {
+    let cfg = config(true, StaleMapAction::Stand);
+    let n = cfg.safety.max_missed_deadlines;
+    let (mut ctl, mut t) = walking(&cfg, [0.0; NUM_ACTIONS]);
+    for _ in 0..3 {
+        for _ in 0..n - 1 {
+            ctl.record_timing(0, true);
+            t = run(&mut ctl, t, 1);
+        }
+        ctl.record_timing(0, false);
+        t = run(&mut ctl, t, 1);
+        assert_eq!(ctl.mode(), Mode::Walking, "misses that are not consecutive");
+    }
+    for _ in 0..n {
+        ctl.record_timing(0, true);
+    }
+    run(&mut ctl, t, 1);
+    assert_eq!(ctl.mode(), Mode::Damping);
+    let status = ctl.status();
+    assert!(status.active_faults & fault::DEADLINE_MISSED != 0);
+    assert_eq!(status.deadline_misses, u64::from(3 * (n - 1) + n));
 }
