@@ -3,8 +3,9 @@
 //! The log's `tgmp.run` metadata holds the resolved config and the contract; its messages, read
 //! in file order (the order the loop handled them), are fed to a fresh [`Controller`]: each
 //! received state, map and operator command with its receive time, and a tick at every
-//! `tgmp/runtime/tick` record's time. With the logged policy the actions come out bit for bit
-//! as logged; with another policy the new actions are written to a new log for comparison.
+//! `tgmp/runtime/tick` record's time, followed by the record's deadline miss. With the logged
+//! policy the actions come out bit for bit as logged; with another policy the new actions are
+//! written to a new log for comparison.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -301,12 +302,15 @@ pub fn replay_with_config(
                 logged.dt_s,
                 out.status.tick,
                 out.status.mode,
+                logged.deadline_missed,
                 out.policy_io,
             );
             logger.command(out.command);
             for tr in out.transitions.iter().flatten() {
                 logger.transition(logged.time_ns, tr);
             }
+            // The deadline policy counts the live loop's misses, as logged.
+            controller.record_timing(0, logged.deadline_missed);
         }
     }
     summary.first_difference = diff_tick;

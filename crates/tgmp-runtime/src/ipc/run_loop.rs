@@ -2,11 +2,18 @@
 //! policy rate; publish commands and status; log everything.
 //!
 //! The loop sleeps in `Node::wait` until the next tick's scheduled time, so SIGINT and SIGTERM
-//! end it within one period. On the way out it sends one damping command (if the robot was
-//! being driven), then lets the logger finish its file.
+//! end it within one period. Every way out once the robot is being driven sends one damping
+//! command first: the normal end (`--ticks`), SIGINT/SIGTERM, an error returned from the loop
+//! (a failed receive) and a panic unwinding through it (a drop guard, [`DampOnExit`], sends it).
+//! Then the logger finishes its file. A tick whose command goes out more than one period after
+//! its scheduled time misses its deadline; `safety.max-missed-deadlines` consecutive misses
+//! damp (the controller's `DEADLINE_MISSED` fault).
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::ipc;
 
 use crate::config::RuntimeConfig;
 use crate::controller::{ActionSource, Controller};
@@ -48,7 +55,7 @@ pub struct RunSummary {
     pub final_mode: u32,
     /// Every fault seen.
     pub seen_faults: u64,
-    /// Ticks that started more than one period late.
+    /// Ticks whose command went out more than one period after their scheduled time.
     pub deadline_misses: u64,
     /// Longest tick, ns.
     pub max_tick_ns: u64,
@@ -88,11 +95,20 @@ pub fn run<P: ActionSource>(
             metadata,
         )?)
     };
+    // Declared after the logger, so dropped (damping) before it on an error or a panic.
+    let epoch = Instant::now();
+    let now_ns = || epoch.elapsed().as_nanos() as u64;
+    let mut exit = DampOnExit {
+        controller,
+        publisher: &command_pub,
+        name: &names.robot_command,
+        epoch,
+        done: false,
+    };
+    let controller = &mut *exit.controller;
 
     let dt = config.policy_dt();
     let period = Duration::from_secs_f64(dt);
-    let epoch = Instant::now();
-    let now_ns = || epoch.elapsed().as_nanos() as u64;
     let mut next = Instant::now();
     let mut summary = RunSummary::default();
     let mut latencies = StageLatencies::default();
@@ -103,7 +119,6 @@ pub fn run<P: ActionSource>(
             break;
         }
         let start = Instant::now();
-        let missed = start.saturating_duration_since(next) > period;
         let now = now_ns();
         while let Some(sample) = state_sub
             .receive()
@@ -163,8 +178,16 @@ pub fn run<P: ActionSource>(
             Stage::Publish,
             log_start.duration_since(publish_start).as_nanos() as u64,
         );
+        let missed = log_start.saturating_duration_since(next) > period;
         if let Some(l) = &logger {
-            l.tick(now, dt, out.status.tick, out.status.mode, out.policy_io);
+            l.tick(
+                now,
+                dt,
+                out.status.tick,
+                out.status.mode,
+                missed,
+                out.policy_io,
+            );
             l.command(out.command);
             for t in out.transitions.iter().flatten() {
                 l.transition(now, t);
@@ -199,16 +222,13 @@ pub fn run<P: ActionSource>(
         }
     }
 
-    if controller.mode() != Mode::WaitForRobot {
-        let last = controller.shutdown_command(now_ns());
-        if services::send(&command_pub, &names.robot_command, &last).is_ok() {
-            summary.commands += 1;
-        }
+    if let Some((last, sent)) = exit.damp() {
+        summary.commands += u64::from(sent);
         if let Some(l) = &logger {
             l.command(&last);
         }
     }
-    let status = *controller.status();
+    let status = *exit.controller.status();
     if let Some(l) = &logger {
         l.status(&status);
     }
@@ -221,6 +241,47 @@ pub fn run<P: ActionSource>(
         summary.log = Some(l.finish()?);
     }
     Ok(summary)
+}
+
+/// Sends the damping command once, when the loop ends by any path while the robot is being
+/// driven (not in `WaitForRobot`): explicitly at the normal end, on drop for an error return or a
+/// panic unwinding out of [`run`].
+struct DampOnExit<'a, P: ActionSource> {
+    controller: &'a mut Controller<P>,
+    publisher: &'a Publisher<ipc::Service, RobotCommand, ()>,
+    name: &'a str,
+    epoch: Instant,
+    done: bool,
+}
+
+impl<P: ActionSource> DampOnExit<'_, P> {
+    /// Sends the damping command unless it was sent or the robot was never driven; returns it
+    /// with whether sending succeeded.
+    fn damp(&mut self) -> Option<(RobotCommand, bool)> {
+        if self.done || self.controller.mode() == Mode::WaitForRobot {
+            return None;
+        }
+        self.done = true;
+        let last = self
+            .controller
+            .shutdown_command(self.epoch.elapsed().as_nanos() as u64);
+        let sent = match services::send(self.publisher, self.name, &last) {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("tgmp-runtime: the damping command was not sent: {e}");
+                false
+            }
+        };
+        Some((last, sent))
+    }
+}
+
+impl<P: ActionSource> Drop for DampOnExit<'_, P> {
+    fn drop(&mut self) {
+        if self.damp().is_some() {
+            eprintln!("tgmp-runtime: the loop ended abnormally; damping command sent");
+        }
+    }
 }
 
 fn recv_err(name: &str, e: impl std::error::Error + Send + Sync + 'static) -> ServiceError {

@@ -198,13 +198,15 @@ pub fn encode_status(s: &RuntimeStatus) -> Vec<u8> {
     }))
 }
 
-/// One tick as logged on `tgmp/runtime/tick`: the tick's time and period, its mode, and the
-/// policy's inputs and output when it ran.
+/// One tick as logged on `tgmp/runtime/tick`: the tick's time and period, its mode, whether its
+/// command missed the deadline (one period after the tick's scheduled time), and the policy's
+/// inputs and output when it ran.
 pub fn encode_tick(
     time_ns: u64,
     dt_s: f64,
     tick: u64,
     mode: u32,
+    deadline_missed: bool,
     io: Option<&PolicyIo>,
 ) -> Vec<u8> {
     let mut obj = Map::new();
@@ -212,6 +214,7 @@ pub fn encode_tick(
     obj.insert("dt_s".into(), float(dt_s));
     obj.insert("tick".into(), json!(tick));
     obj.insert("mode".into(), json!(mode));
+    obj.insert("deadline_missed".into(), json!(deadline_missed));
     obj.insert("policy_ran".into(), json!(io.is_some()));
     if let Some(io) = io {
         obj.insert("proprio".into(), floats(&io.proprio));
@@ -232,6 +235,8 @@ pub struct TickRecord {
     pub tick: u64,
     /// Mode after the tick.
     pub mode: u32,
+    /// The tick's command missed its deadline (false in logs made before this was logged).
+    pub deadline_missed: bool,
     /// The policy's inputs and output, when it ran.
     pub io: Option<PolicyIo>,
 }
@@ -259,6 +264,10 @@ pub fn decode_tick(bytes: &[u8]) -> Result<TickRecord, DecodeError> {
         dt_s: read_f64(&v, "dt_s")?,
         tick: read_u64(&v, "tick")?,
         mode: u32::try_from(read_u64(&v, "mode")?).map_err(|_| DecodeError::Field("mode"))?,
+        deadline_missed: match v.get("deadline_missed") {
+            None => false,
+            Some(b) => b.as_bool().ok_or(DecodeError::Field("deadline_missed"))?,
+        },
         io,
     })
 }
@@ -497,14 +506,15 @@ mod tests {
         let mut io = PolicyIo::default();
         io.action[3] = 0.1;
         io.proprio[400] = 1.0 / 3.0;
-        let t = decode_tick(&encode_tick(9, 0.02, 4, 2, Some(&io))).unwrap();
+        let t = decode_tick(&encode_tick(9, 0.02, 4, 2, true, Some(&io))).unwrap();
+        assert!(t.deadline_missed);
         assert_eq!(t.io.unwrap().action[3].to_bits(), 0.1f32.to_bits());
         assert_eq!(
             t.io.unwrap().proprio[400].to_bits(),
             (1.0f32 / 3.0).to_bits()
         );
         assert!(
-            decode_tick(&encode_tick(9, 0.02, 4, 1, None))
+            decode_tick(&encode_tick(9, 0.02, 4, 1, false, None))
                 .unwrap()
                 .io
                 .is_none()

@@ -94,6 +94,7 @@ enum Record {
         dt_s: f64,
         tick: u64,
         mode: u32,
+        deadline_missed: bool,
         io: Option<PolicyIo>,
     },
     Transition {
@@ -322,13 +323,23 @@ impl Logger {
         self.push(Record::Status { msg: *msg });
     }
 
-    /// Logs one tick with the policy's inputs and output when it ran.
-    pub fn tick(&self, time_ns: u64, dt_s: f64, tick: u64, mode: u32, io: Option<&PolicyIo>) {
+    /// Logs one tick: whether its command missed the deadline, and the policy's inputs and
+    /// output when it ran.
+    pub fn tick(
+        &self,
+        time_ns: u64,
+        dt_s: f64,
+        tick: u64,
+        mode: u32,
+        deadline_missed: bool,
+        io: Option<&PolicyIo>,
+    ) {
         self.push(Record::Tick {
             time_ns,
             dt_s,
             tick,
             mode,
+            deadline_missed,
             io: io.copied(),
         });
     }
@@ -500,12 +511,13 @@ impl WriterThread {
                 dt_s,
                 tick,
                 mode,
+                deadline_missed,
                 io,
             } => (
                 ch.tick,
                 time_ns,
                 time_ns,
-                json::encode_tick(time_ns, dt_s, tick, mode, io.as_ref()),
+                json::encode_tick(time_ns, dt_s, tick, mode, deadline_missed, io.as_ref()),
             ),
             Record::Transition { time_ns, t } => (
                 ch.events,
