@@ -375,8 +375,8 @@ fn cmd_perception(m: &ArgMatches) -> ExitCode {
     match run_perception(&config, m.get_one::<u64>("count").copied(), log) {
         Ok(s) => {
             println!(
-                "perception: {} clouds ({} rejected), {} points fused, {} maps published",
-                s.clouds, s.rejected, s.fused_points, s.published
+                "perception: {} clouds ({} rejected), {} points fused, {} maps published, {} withheld (LiDAR silent)",
+                s.clouds, s.rejected, s.fused_points, s.published, s.withheld
             );
             if let Some(l) = s.log {
                 println!(

@@ -4,7 +4,10 @@
 //!
 //! Each cloud moves the map window to the sensor's (x, y) and is fused; clouds the map rejects
 //! (NaN pose, too many points...) are counted and leave the map as it was. The published grid is
-//! the raw map (NaN = unknown); the runtime fills it. With a log path, every received cloud (as
+//! the raw map (NaN = unknown); the runtime fills it. While no cloud has been fused for
+//! `perception.stale-after-s` (a silent or frozen LiDAR, or none yet), no map is published: the
+//! runtime's map then goes stale and a walking robot stands (`safety.stale-map-action`) instead
+//! of walking on a republished old map. With a log path, every received cloud (as
 //! a `foxglove.PointCloud`) and every published map go into an MCAP log on the logger's thread.
 
 use std::collections::BTreeMap;
@@ -51,6 +54,8 @@ pub struct PerceptionSummary {
     pub fused_points: u64,
     /// Maps published.
     pub published: u64,
+    /// Publish periods without a map because no cloud was fused for `perception.stale-after-s`.
+    pub withheld: u64,
     /// The log, when one was written.
     pub log: Option<LogSummary>,
 }
@@ -90,6 +95,8 @@ pub fn run_perception(
     let points_sub = services::subscriber::<PointCloud>(&node, &names.points)?;
     let map_pub = services::publisher::<ElevationMap>(&node, &names.elevation)?;
     let period = Duration::from_secs_f64(1.0 / config.perception.publish_hz);
+    let stale_after = Duration::from_secs_f64(config.perception.stale_after_s);
+    let mut last_fused: Option<Instant> = None;
     let mut points: Vec<[f64; 3]> = Vec::with_capacity(POINT_CAPACITY);
     let mut out = ElevationMap::zeroed_box();
     let mut summary = PerceptionSummary::default();
@@ -116,6 +123,7 @@ pub fn run_perception(
                 Ok(report) => {
                     summary.fused_points += report.fused as u64;
                     latest_time_ns = cloud.time_ns;
+                    last_fused = Some(Instant::now());
                 }
                 Err(_) => summary.rejected += 1,
             }
@@ -124,6 +132,10 @@ pub fn run_perception(
             continue;
         }
         next += period;
+        if last_fused.is_none_or(|t| t.elapsed() > stale_after) {
+            summary.withheld += 1;
+            continue;
+        }
         let n = geometry.len();
         let g = map.write_heights_f32(&mut out.heights[..n])?;
         out.time_ns = latest_time_ns;
