@@ -4,13 +4,17 @@
 //!
 //! ```text
 //! tgmp-state-publisher [--config FILE] [--rate HZ] [--map-hz HZ] [--map-until S]
-//!                      [--duration S] [--nan-after S] [--start-after S] [--report FILE]
+//!                      [--duration S] [--nan-after S] [--freeze-after S] [--start-after S]
+//!                      [--report FILE]
 //! ```
 //!
-//! `--config` takes the service names from a runtime config (defaults otherwise).
-//!
-//! ```text
-//! ```
+//! `--config` takes the service names and the robot side's command watchdog
+//! (`safety.robot-command-timeout-s`, `gains.damping-kd`) from a runtime config (defaults
+//! otherwise). As a robot driver must, it runs the watchdog ([`CommandWatchdog`]): once commands
+//! have arrived, a gap without a fresh one longer than the timeout makes the applied command the
+//! damping one until a fresh command arrives; the report counts these trips.
+//! `--freeze-after` repeats one state (same sequence and time) from then on, as a hung driver
+//! would.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -22,8 +26,10 @@ use tgmp_core::kuavo::{DEFAULT_BASE_HEIGHT, DEFAULT_Q0};
 use tgmp_runtime::config::{RuntimeConfig, ServicesConfig};
 use tgmp_runtime::ipc::services::{self, ServiceError};
 use tgmp_runtime::msg::{
-    ElevationMap, NUM_ACTIONS, OperatorCommand, OperatorRequest, RobotCommand, RobotState,
+    ElevationMap, MotorMode, NUM_ACTIONS, OperatorCommand, OperatorRequest, RobotCommand,
+    RobotState,
 };
+use tgmp_runtime::safety::{CommandWatchdog, damping_command};
 
 /// Half extent of the published flat map around the origin, m.
 const MAP_HALF_EXTENT: f64 = 2.0;
@@ -69,6 +75,11 @@ fn main() -> ExitCode {
                 .value_parser(value_parser!(f64)),
         )
         .arg(
+            Arg::new("freeze-after")
+                .long("freeze-after")
+                .value_parser(value_parser!(f64)),
+        )
+        .arg(
             Arg::new("start-after")
                 .long("start-after")
                 .value_parser(value_parser!(f64)),
@@ -80,18 +91,21 @@ fn main() -> ExitCode {
         )
         .get_matches();
     let get = |k: &str| m.get_one::<f64>(k).copied();
-    let services = match m.get_one::<PathBuf>("config") {
+    let config = match m.get_one::<PathBuf>("config") {
         Some(path) => match RuntimeConfig::from_file(path) {
-            Ok(c) => c.services,
+            Ok(c) => c,
             Err(e) => {
                 eprintln!("tgmp-state-publisher: {e}");
                 return ExitCode::FAILURE;
             }
         },
-        None => ServicesConfig::default(),
+        None => RuntimeConfig::default(),
     };
     let options = Options {
-        services,
+        services: config.services,
+        command_timeout_s: config.safety.robot_command_timeout_s,
+        damping_kd: config.gains.damping_kd,
+        freeze_after: get("freeze-after"),
         map_until: get("map-until"),
         rate: get("rate").unwrap_or(500.0),
         map_hz: get("map-hz").unwrap_or(10.0),
@@ -118,6 +132,9 @@ fn main() -> ExitCode {
 
 struct Options {
     services: ServicesConfig,
+    command_timeout_s: f64,
+    damping_kd: f64,
+    freeze_after: Option<f64>,
     map_until: Option<f64>,
     rate: f64,
     map_hz: f64,
@@ -154,12 +171,17 @@ fn publish(o: &Options) -> Result<serde_json::Value, ServiceError> {
     let mut next_map = start;
     let mut started = false;
     let (mut times, mut modes, mut finite) = (Vec::new(), Vec::new(), true);
+    let mut watchdog = CommandWatchdog::new(o.command_timeout_s);
+    let mut applied = RobotCommand::default();
+    let mut trips = 0u64;
     while start.elapsed().as_secs_f64() < o.duration {
         let now = Instant::now();
         let t = start.elapsed().as_secs_f64();
         if now >= next_state {
-            state.time_ns = start.elapsed().as_nanos() as u64;
-            state.sequence += 1;
+            if o.freeze_after.is_none_or(|s| t < s) {
+                state.time_ns = start.elapsed().as_nanos() as u64;
+                state.sequence += 1;
+            }
             if o.nan_after.is_some_and(|s| t >= s) {
                 state.qdot[0] = f64::NAN;
             }
@@ -189,14 +211,23 @@ fn publish(o: &Options) -> Result<serde_json::Value, ServiceError> {
             name: names.robot_command.clone(),
             source: Box::new(e),
         })? {
-            times.push(start.elapsed().as_nanos() as u64);
+            let received = start.elapsed().as_nanos() as u64;
+            times.push(received);
             modes.push(cmd.mode);
+            if watchdog.on_command(&cmd, received) {
+                applied = *cmd;
+            }
             finite &= cmd
                 .q_target
                 .iter()
                 .chain(&cmd.kp)
                 .chain(&cmd.kd)
                 .all(|v| v.is_finite());
+        }
+        let now_ns = start.elapsed().as_nanos() as u64;
+        if watchdog.expired(now_ns) && applied.mode != MotorMode::Damping as u32 {
+            applied = damping_command(&state.q, o.damping_kd, now_ns, applied.sequence);
+            trips += 1;
         }
         let wake = map_period
             .filter(|_| maps_on)
@@ -213,5 +244,7 @@ fn publish(o: &Options) -> Result<serde_json::Value, ServiceError> {
         "receive_ns": times,
         "modes": modes,
         "all_finite": finite,
+        "watchdog_trips": trips,
+        "applied_mode": applied.mode,
     }))
 }
