@@ -444,7 +444,9 @@ fn the_perception_process_turns_points_into_elevation_maps() {
     cloud.count = n as u32;
     let mut maps = Vec::new();
     let start = std::time::Instant::now();
-    while maps.len() < 3 && start.elapsed() < Duration::from_secs(20) {
+    // The process publishes only while clouds arrive: feed it until it has sent its 8 maps.
+    let mut child = child;
+    while child.try_wait().unwrap().is_none() && start.elapsed() < Duration::from_secs(20) {
         cloud.sequence += 1;
         services::send(&points_pub, &config.services.points, &*cloud).unwrap();
         std::thread::sleep(Duration::from_millis(50));
@@ -506,5 +508,442 @@ fn the_default_job_replays_the_bundled_recording() {
     assert!(
         ticks > 100,
         "the policy ran in {ticks} ticks of the live loop"
+    );
+}
+
+/// The mode values of `tgmp_runtime::state_machine::Mode` the tests wait for.
+const STANDING: u32 = 1;
+const WALKING: u32 = 2;
+
+/// A status subscriber on `config`'s status service, in this process.
+fn status_subscriber(
+    node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+    config: &Path,
+) -> iceoryx2::port::subscriber::Subscriber<
+    iceoryx2::prelude::ipc::Service,
+    tgmp_runtime::msg::RuntimeStatus,
+    (),
+> {
+    let config = tgmp_runtime::config::RuntimeConfig::from_file(config).unwrap();
+    tgmp_runtime::ipc::services::subscriber(node, &config.services.status).unwrap()
+}
+
+/// Starts `tgmp-runtime run` on `config`, logging to `log`, until a signal.
+fn spawn_runtime(config: &Path, log: &Path) -> std::process::Child {
+    runtime()
+        .args(["run", "--config"])
+        .arg(config)
+        .arg("--log")
+        .arg(log)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+#[test]
+fn a_silent_operator_stops_walking_and_sigterm_damps() {
+    use tgmp_runtime::ipc::services;
+    use tgmp_runtime::msg::OperatorCommand;
+
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "operator", &[], "");
+    let log = dir.path("run.mcap");
+    let names = tgmp_runtime::config::RuntimeConfig::from_file(&config)
+        .unwrap()
+        .services;
+    let node = services::node("tgmp-operator-test").unwrap();
+    let status = status_subscriber(&node, &config);
+    let operator = services::publisher::<OperatorCommand>(&node, &names.operator).unwrap();
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "30"])
+        .spawn()
+        .unwrap();
+    let rt = spawn_runtime(&config, &log);
+    // The operator commands a velocity until the robot walks, then goes silent.
+    let mut sequence = 0;
+    until_status(&status, Duration::from_secs(20), |s| {
+        sequence += 1;
+        let cmd = OperatorCommand {
+            sequence,
+            velocity: [0.3, 0.0, 0.0],
+            ..OperatorCommand::default()
+        };
+        services::send(&operator, &names.operator, &cmd).unwrap();
+        s.is_some_and(|s| s.mode == WALKING)
+    });
+    until_status(&status, Duration::from_secs(20), |s| {
+        s.is_some_and(|s| s.mode == STANDING)
+    });
+    terminate(&rt);
+    let out = wait_for(rt, Duration::from_secs(20));
+    let mut publisher = publisher;
+    publisher.kill().unwrap();
+    publisher.wait().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let log = read_log(&log);
+    let last = *transitions(&log).last().unwrap();
+    assert_eq!(
+        (
+            last["from"].as_str().unwrap(),
+            last["to"].as_str().unwrap(),
+            last["reason"].as_str().unwrap()
+        ),
+        ("walking", "standing", "operator_timeout")
+    );
+    assert!(has_fault(last, "fault_names", "operator_timeout"));
+    let last_command = log
+        .iter()
+        .rfind(|(t, _, _)| t.ends_with("robot/command"))
+        .unwrap();
+    assert_eq!(
+        last_command.2["mode"], 2,
+        "SIGTERM ends with the damping command"
+    );
+}
+
+#[test]
+fn a_driver_repeating_one_state_trips_the_watchdog() {
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "frozen", &[], "");
+    let log = dir.path("run.mcap");
+    let args = ["--duration", "4", "--freeze-after", "1.5"];
+    run_with_publisher(&config, &args, None, 150, &log);
+    let log = read_log(&log);
+    let last = *transitions(&log).last().unwrap();
+    assert_eq!(last["to"], "damping");
+    assert!(has_fault(last, "fault_names", "state_timeout"));
+}
+
+#[test]
+fn the_runtime_stands_when_the_lidar_goes_silent() {
+    use tgmp_runtime::ipc::services;
+    use tgmp_runtime::msg::PointCloud;
+
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "lidar", &[], "");
+    let log = dir.path("run.mcap");
+    let names = tgmp_runtime::config::RuntimeConfig::from_file(&config)
+        .unwrap()
+        .services;
+    let node = services::node("tgmp-lidar-test").unwrap();
+    let status = status_subscriber(&node, &config);
+    let points = services::publisher::<PointCloud>(&node, &names.points).unwrap();
+    // The robot's state comes from the publisher, the map only from the perception process.
+    let mut publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "30", "--map-hz", "0"])
+        .spawn()
+        .unwrap();
+    let perception = runtime()
+        .args(["perception", "--config"])
+        .arg(&config)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let rt = spawn_runtime(&config, &log);
+    // Flat ground around the robot, seen from 1.2 m above the origin.
+    let mut cloud = PointCloud::zeroed_box();
+    cloud.sensor_pos = [0.0, 0.0, 1.2];
+    cloud.sensor_quat = [1.0, 0.0, 0.0, 0.0];
+    let mut n = 0;
+    for i in 0..97 {
+        for j in 0..97 {
+            let x = -1.2 + 0.025 * f64::from(i);
+            let y = -1.2 + 0.025 * f64::from(j);
+            cloud.points[n] = [x as f32, y as f32, -1.2];
+            n += 1;
+        }
+    }
+    cloud.count = n as u32;
+    until_status(&status, Duration::from_secs(20), |s| {
+        cloud.sequence += 1;
+        services::send(&points, &names.points, &*cloud).unwrap();
+        s.is_some_and(|s| s.mode == WALKING)
+    });
+    // The LiDAR stops; the perception process keeps running.
+    until_status(&status, Duration::from_secs(20), |s| {
+        s.is_some_and(|s| s.mode != WALKING)
+    });
+    interrupt(&rt);
+    interrupt(&perception);
+    let out = wait_for(rt, Duration::from_secs(20));
+    let perception = wait_for(perception, Duration::from_secs(20));
+    publisher.kill().unwrap();
+    publisher.wait().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&perception.stdout);
+    assert!(stdout.contains("withheld"), "{stdout}");
+
+    let log = read_log(&log);
+    let last = *transitions(&log).last().unwrap();
+    assert_eq!(
+        (
+            last["from"].as_str().unwrap(),
+            last["to"].as_str().unwrap(),
+            last["reason"].as_str().unwrap()
+        ),
+        ("walking", "standing", "map_fault")
+    );
+    assert!(has_fault(last, "fault_names", "map_stale"));
+}
+
+#[test]
+fn a_sigkilled_runtime_is_damped_by_the_robot_side_watchdog() {
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "robotwatchdog", &[], "");
+    let log = dir.path("run.mcap");
+    let report = dir.path("report.json");
+    let node = tgmp_runtime::ipc::services::node("tgmp-robot-watchdog-test").unwrap();
+    let status = status_subscriber(&node, &config);
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&config)
+        .args(["--duration", "4"])
+        .arg("--report")
+        .arg(&report)
+        .spawn()
+        .unwrap();
+    let mut rt = spawn_runtime(&config, &log);
+    until_status(&status, Duration::from_secs(20), |s| {
+        s.is_some_and(|s| s.mode == WALKING)
+    });
+    rt.kill().unwrap();
+    rt.wait().unwrap();
+    let out = wait_for(publisher, Duration::from_secs(30));
+    assert!(out.status.success());
+
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let modes = r["modes"].as_array().unwrap();
+    assert_eq!(
+        modes.last().unwrap(),
+        1,
+        "a SIGKILLed runtime sends no damping command"
+    );
+    assert!(r["watchdog_trips"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["applied_mode"], 2, "the robot side damps: {r}");
+}
+
+#[test]
+fn a_second_runtime_on_the_same_services_is_refused() {
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "single", &[], "");
+    let node = tgmp_runtime::ipc::services::node("tgmp-single-test").unwrap();
+    let status = status_subscriber(&node, &config);
+    let first = spawn_runtime(&config, &dir.path("first.mcap"));
+    until_status(&status, Duration::from_secs(20), |s| s.is_some());
+    let second_log = dir.path("second.mcap");
+    let second = runtime()
+        .args(["run", "--ticks", "5", "--config"])
+        .arg(&config)
+        .arg("--log")
+        .arg(&second_log)
+        .output()
+        .unwrap();
+    interrupt(&first);
+    let first = wait_for(first, Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("already running"), "{stderr}");
+    assert!(!second_log.exists(), "the second runtime started");
+    assert!(first.status.success());
+}
+
+#[test]
+fn a_runtime_killed_with_sigkill_restarts_on_the_same_services() {
+    let Some(py) = python() else { return };
+    let (dir, config) = walking_setup(&py, "restart", &[], "");
+    // An iceoryx2 config of this directory only (its own file prefix) that leaves dead nodes
+    // alone: the restart must clean them up itself.
+    let prefix = format!("tgmprestart{}_", std::process::id());
+    std::fs::create_dir_all(dir.path("config")).unwrap();
+    std::fs::write(
+        dir.path("config/iceoryx2.toml"),
+        format!(
+            "[global]\nprefix = \"{prefix}\"\n\n[global.node]\n\
+             cleanup-dead-nodes-on-creation = false\ncleanup-dead-nodes-on-destruction = false\n\n\
+             [global.service]\ncleanup-dead-nodes-on-open = false\n"
+        ),
+    )
+    .unwrap();
+    let start = |log: &str, ticks: Option<u64>| {
+        let mut c = runtime();
+        c.current_dir(&dir.0).args(["run", "--config"]).arg(&config);
+        if let Some(n) = ticks {
+            c.args(["--ticks", &n.to_string()]);
+        }
+        c.arg("--log")
+            .arg(dir.path(log))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = start("first.mcap", None);
+    let begin = std::time::Instant::now();
+    while !dir.path("first.mcap").exists() {
+        assert!(begin.elapsed() < Duration::from_secs(20), "never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let own_files = |root: &Path| -> usize {
+        walk(root)
+            .iter()
+            .filter(|p| {
+                p.file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with(&prefix)
+            })
+            .count()
+    };
+    let root = Path::new("/tmp/iceoryx2");
+    assert!(
+        own_files(root) > 0,
+        "the test's iceoryx2 config is not in effect"
+    );
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let second = wait_for(start("second.mcap", Some(10)), Duration::from_secs(30));
+    let stdout = String::from_utf8_lossy(&second.stdout);
+    assert!(
+        second.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    assert!(stdout.contains("10 ticks"), "{stdout}");
+}
+
+/// Every file under `dir`, recursively (empty when it does not exist).
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            }
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// A stand-in policy for the in-process runs below: zero actions, after `delay`, or a panic.
+struct TestPolicy {
+    delay: Duration,
+    panic: bool,
+}
+
+impl tgmp_runtime::controller::ActionSource for TestPolicy {
+    fn act(
+        &mut self,
+        _proprio: &[f32; tgmp_core::obs::PROPRIO_DIM],
+        _height_scan: &[f32; tgmp_core::obs::SCAN_LEN],
+        action: &mut [f32; tgmp_core::obs::NUM_ACTIONS],
+    ) -> Result<(), tgmp_runtime::policy::PolicyRunError> {
+        assert!(!self.panic, "a bug in the policy");
+        std::thread::sleep(self.delay);
+        *action = [0.0; tgmp_core::obs::NUM_ACTIONS];
+        Ok(())
+    }
+}
+
+/// Runs the loop in this process with `policy` for at most `ticks` ticks against a state
+/// publisher process (which writes `report`); the loop's result, or the panic it unwound with.
+fn run_in_process(
+    test: &str,
+    policy: TestPolicy,
+    ticks: u64,
+    log: bool,
+) -> (
+    TempDir,
+    std::thread::Result<Result<tgmp_runtime::ipc::RunSummary, tgmp_runtime::ipc::RunError>>,
+    Value,
+) {
+    use tgmp_runtime::config::RuntimeConfig;
+    use tgmp_runtime::controller::Controller;
+    use tgmp_runtime::ipc::{RunOptions, run};
+    use tgmp_runtime::robot::RobotLimits;
+
+    let dir = TempDir::new(test);
+    let path = write_config(&dir, test, &dir.path("unused.onnx"), walking_config());
+    let mut config = RuntimeConfig::from_file(&path).unwrap();
+    if log {
+        config.log.path = dir.path("run.mcap");
+    }
+    let limits = RobotLimits::from_urdf_file(&config.robot_urdf).unwrap();
+    let contract = contract();
+    contract.check(&limits, &config.deployment()).unwrap();
+    let mut controller = Controller::new(&config, &contract, limits, policy).unwrap();
+    let report = dir.path("report.json");
+    let publisher = publisher()
+        .arg("--config")
+        .arg(&path)
+        .args(["--duration", "4"])
+        .arg("--report")
+        .arg(&report)
+        .spawn()
+        .unwrap();
+    let options = RunOptions {
+        max_ticks: Some(ticks),
+        verbose: false,
+    };
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run(&config, &mut controller, &options, Default::default())
+    }));
+    let _ = wait_for(publisher, Duration::from_secs(30));
+    let r = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    (dir, result, r)
+}
+
+#[test]
+fn a_panic_in_the_loop_sends_the_damping_command_first() {
+    let policy = TestPolicy {
+        delay: Duration::ZERO,
+        panic: true,
+    };
+    let (_dir, result, report) = run_in_process("panic", policy, 150, false);
+    assert!(result.is_err(), "the policy did not panic");
+    let modes = report["modes"].as_array().unwrap();
+    assert!(modes.contains(&Value::from(1)), "{report}");
+    assert_eq!(modes.last().unwrap(), 2, "the last command damps: {report}");
+}
+
+#[test]
+fn consecutive_missed_deadlines_damp_and_are_reported() {
+    // Each policy step takes longer than two 20 ms periods: every walking tick misses.
+    let policy = TestPolicy {
+        delay: Duration::from_millis(45),
+        panic: false,
+    };
+    let (dir, result, _) = run_in_process("deadline", policy, 60, true);
+    let summary = result.unwrap().unwrap();
+    assert!(summary.deadline_misses >= 5, "{}", summary.deadline_misses);
+    let log = read_log(&dir.path("run.mcap"));
+    let last = *transitions(&log).last().unwrap();
+    assert_eq!(
+        (last["from"].as_str().unwrap(), last["to"].as_str().unwrap()),
+        ("walking", "damping")
+    );
+    assert!(has_fault(last, "fault_names", "deadline_missed"));
+    assert!(log.iter().any(|(t, _, v)| {
+        t.ends_with("runtime/status") && has_fault(v, "seen_fault_names", "deadline_missed")
+    }));
+    assert!(
+        log.iter()
+            .any(|(t, _, v)| t == "tgmp/runtime/tick" && v["deadline_missed"] == true)
     );
 }

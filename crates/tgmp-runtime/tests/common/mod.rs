@@ -141,11 +141,48 @@ pub fn wait_for(mut child: Child, limit: Duration) -> Output {
 
 /// Sends SIGINT to a child (through `kill`, to avoid a libc dependency).
 pub fn interrupt(child: &Child) {
+    signal(child, "-INT");
+}
+
+/// Sends SIGTERM to a child.
+pub fn terminate(child: &Child) {
+    signal(child, "-TERM");
+}
+
+fn signal(child: &Child, which: &str) {
     let status = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([which, &child.id().to_string()])
         .status()
         .unwrap();
     assert!(status.success());
+}
+
+/// Calls `each` every 20 ms with the newest runtime status (None while none arrived) until it
+/// returns true; fails after `limit`.
+pub fn until_status(
+    sub: &iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        tgmp_runtime::msg::RuntimeStatus,
+        (),
+    >,
+    limit: Duration,
+    mut each: impl FnMut(Option<&tgmp_runtime::msg::RuntimeStatus>) -> bool,
+) {
+    let start = Instant::now();
+    let mut latest = None;
+    loop {
+        while let Some(s) = sub.receive().unwrap() {
+            latest = Some(*s);
+        }
+        if each(latest.as_ref()) {
+            return;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "the runtime's status never met the condition; last {latest:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// Every message of an MCAP file as (topic, log time, JSON value), in file order; panics when a
