@@ -300,7 +300,7 @@ pub struct RuntimeStatus {
     pub clamped_targets: u64,
     /// Joint targets clamped so that the PD torque stays within the effort limits.
     pub clamped_torques: u64,
-    /// Ticks that started later than one policy period after their scheduled time.
+    /// Ticks whose command went out more than one policy period after their scheduled time.
     pub deadline_misses: u64,
     /// Log records dropped because the writer's queue was full.
     pub log_drops: u64,
