@@ -267,11 +267,24 @@ pub struct LogConfig {
     /// Records the control thread may queue for the writer; beyond it records are dropped
     /// (and counted), never waited for.
     pub queue_capacity: usize,
-    /// Target uncompressed chunk size, bytes; a crash loses at most the open chunk.
+    /// Target uncompressed chunk size, bytes, at most [`MAX_LOG_CHUNK_BYTES`]; a crash loses at
+    /// most the open chunk.
     pub chunk_bytes: u64,
-    /// Longest time a chunk stays open, s, so that a quiet log still reaches the disk.
+    /// Longest time a chunk stays open, s, at most [`MAX_LOG_INTERVAL_S`]: the writer thread
+    /// then closes it and hands it to the operating system, so a killed process loses at most
+    /// this much of the log.
     pub max_chunk_age_s: f64,
+    /// Longest time closed chunks wait for `fsync` (`File::sync_data`), s, at most
+    /// [`MAX_LOG_INTERVAL_S`]: a power cut loses at most this much more. The writer thread
+    /// syncs, never the control thread.
+    pub fsync_interval_s: f64,
 }
+
+/// Upper bound of `log.max-chunk-age-s` and `log.fsync-interval-s`, s.
+pub const MAX_LOG_INTERVAL_S: f64 = 10.0;
+/// Upper bound of `log.chunk-bytes` (64 MiB), which keeps every chunk within what the log
+/// reader accepts (`crate::log::recover::RECORD_LIMIT`).
+pub const MAX_LOG_CHUNK_BYTES: u64 = 64 << 20;
 
 impl Default for LogConfig {
     fn default() -> Self {
@@ -280,6 +293,7 @@ impl Default for LogConfig {
             queue_capacity: 4096,
             chunk_bytes: 1 << 20,
             max_chunk_age_s: 1.0,
+            fsync_interval_s: 1.0,
         }
     }
 }
@@ -438,14 +452,26 @@ impl RuntimeConfig {
                 reason: "must be at least 1",
             });
         }
-        if self.log.chunk_bytes == 0 {
+        if !(1..=MAX_LOG_CHUNK_BYTES).contains(&self.log.chunk_bytes) {
             return Err(ConfigError::Value {
                 key: "log.chunk-bytes",
-                value: "0".into(),
-                reason: "must be at least 1",
+                value: self.log.chunk_bytes.to_string(),
+                reason: "must be in 1..=67108864 (64 MiB)",
             });
         }
-        positive("log.max-chunk-age-s", self.log.max_chunk_age_s)?;
+        for (key, v) in [
+            ("log.max-chunk-age-s", self.log.max_chunk_age_s),
+            ("log.fsync-interval-s", self.log.fsync_interval_s),
+        ] {
+            positive(key, v)?;
+            if v > MAX_LOG_INTERVAL_S {
+                return Err(ConfigError::Value {
+                    key,
+                    value: v.to_string(),
+                    reason: "must be at most 10 s",
+                });
+            }
+        }
         positive("perception.publish-hz", self.perception.publish_hz)?;
         let cells = self
             .perception
@@ -567,5 +593,28 @@ mod tests {
         assert_eq!(c.policy, dir.join("p.onnx"));
         assert_eq!(c.robot_urdf, PathBuf::from("/abs/robot.urdf"));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn log_intervals_and_chunks_are_bounded() {
+        let c = RuntimeConfig::from_toml_str(
+            "[log]
+fsync-interval-s = 10.0
+",
+        )
+        .unwrap();
+        assert_eq!(c.log.fsync_interval_s, MAX_LOG_INTERVAL_S);
+        for text in [
+            "max-chunk-age-s = 10.5",
+            "max-chunk-age-s = 0.0",
+            "fsync-interval-s = 3600.0",
+            "fsync-interval-s = -1.0",
+            "chunk-bytes = 0",
+            "chunk-bytes = 100000000",
+        ] {
+            let err = RuntimeConfig::from_toml_str(&format!("[log]\n{text}\n")).unwrap_err();
+            let key = text.split(' ').next().unwrap();
+            assert!(err.to_string().contains(&format!("log.{key}")), "{err}");
+        }
     }
 }

@@ -3,11 +3,16 @@
 //! The control thread only moves fixed-size records into preallocated queue slots
 //! (`try_send`); when a queue is full the record is dropped and counted, never waited for.
 //! The writer thread encodes records to JSON and writes them into zstd-compressed MCAP chunks,
-//! closing a chunk when it reaches `log.chunk-bytes` or is older than `log.max-chunk-age-s`, so
-//! a crash loses at most the open chunk. Dropping the handle (or [`Logger::finish`]) lets the
-//! thread drain the queues and write the summary and footer.
+//! closing a chunk when it reaches `log.chunk-bytes` or is older than `log.max-chunk-age-s` and
+//! handing it to the operating system then, so a killed process loses at most the open chunk;
+//! closed chunks are synced to the disk (`File::sync_data`) at least every
+//! `log.fsync-interval-s`, so a power cut loses at most that much more. The header, the run
+//! metadata and the channel definitions form a chunk of their own, written when the log is
+//! created, so that every later complete chunk of a cut log can be read
+//! ([`super::recover`]). Dropping the handle (or [`Logger::finish`]) lets the thread drain the
+//! queues and write the summary and footer.
 //!
-//! Elevation maps (64 KiB each) travel in their own short queue; a marker in the main queue
+//! Elevation maps (256 KiB each) travel in their own short queue; a marker in the main queue
 //! keeps their order relative to everything else, which replay relies on.
 
 use std::collections::BTreeMap;
@@ -52,6 +57,14 @@ pub enum LogError {
         path: PathBuf,
         /// The mcap error.
         source: mcap::McapError,
+    },
+    /// Syncing the file to the disk failed.
+    #[error("cannot sync log {path} to the disk: {source}")]
+    Sync {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
     },
     /// The writer thread could not be started.
     #[error("cannot start the log writer thread: {0}")]
@@ -217,10 +230,13 @@ impl Logger {
         metadata: BTreeMap<String, String>,
         blocking: bool,
     ) -> Result<Self, LogError> {
-        let file = File::create(path).map_err(|source| LogError::Create {
+        let create_err = |source| LogError::Create {
             path: path.to_owned(),
             source,
-        })?;
+        };
+        let file = File::create(path).map_err(create_err)?;
+        // A second handle of the same open file, for `sync_data` under the buffered writer.
+        let sync = file.try_clone().map_err(create_err)?;
         let mcap_err = |source| LogError::Mcap {
             path: path.to_owned(),
             source,
@@ -247,24 +263,30 @@ impl Logger {
             status: services.status.clone(),
         };
         let channels = Channels::add(&mut writer, &topics).map_err(mcap_err)?;
+        // Close the chunk that holds the schemas and channels: every message chunk needs them.
+        writer.flush().map_err(mcap_err)?;
         let (records, records_rx) = sync_channel(config.queue_capacity);
         let (maps, maps_rx) = Bulk::new(MAP_QUEUE);
         let (clouds, clouds_rx) = Bulk::new(MAP_QUEUE);
         let drops = Arc::new(AtomicU64::new(0));
         let thread_drops = Arc::clone(&drops);
-        let max_age = Duration::from_secs_f64(config.max_chunk_age_s);
+        let intervals = Intervals {
+            max_chunk_age: Duration::from_secs_f64(config.max_chunk_age_s),
+            fsync: Duration::from_secs_f64(config.fsync_interval_s),
+        };
         let out_path = path.to_owned();
         let thread = std::thread::Builder::new()
             .name("tgmp-log".into())
             .spawn(move || {
                 let mut w = WriterThread {
                     writer,
+                    sync,
                     channels,
                     path: out_path,
                     sequence: 0,
                     messages: 0,
                 };
-                w.run(&records_rx, &maps_rx, &clouds_rx, max_age)?;
+                w.run(&records_rx, &maps_rx, &clouds_rx, intervals)?;
                 Ok(LogSummary {
                     messages: w.messages,
                     drops: thread_drops.load(Ordering::Relaxed),
@@ -423,8 +445,17 @@ impl Channels {
     }
 }
 
+/// How long the writer thread lets a chunk stay open and closed chunks wait for `fsync`.
+#[derive(Debug, Clone, Copy)]
+struct Intervals {
+    max_chunk_age: Duration,
+    fsync: Duration,
+}
+
 struct WriterThread {
     writer: mcap::Writer<BufWriter<File>>,
+    /// The log file itself, for `sync_data`.
+    sync: File,
     channels: Channels,
     path: PathBuf,
     sequence: u32,
@@ -432,17 +463,27 @@ struct WriterThread {
 }
 
 impl WriterThread {
+    /// Writes records until the queues close, then finishes the file and syncs it. A chunk is
+    /// closed (and its bytes handed to the operating system) once it is `max_chunk_age` old;
+    /// bytes handed over are synced to the disk within `fsync` of their hand-over.
     fn run(
         &mut self,
         records: &Receiver<Record>,
         maps: &Receiver<(u64, ElevationMap)>,
         clouds: &Receiver<(u64, Box<PointCloud>)>,
-        max_age: Duration,
+        intervals: Intervals,
     ) -> Result<(), LogError> {
         let mut chunk_opened: Option<Instant> = None;
+        // The header and the channels chunk were handed over at creation.
+        let mut unsynced: Option<Instant> = Some(Instant::now());
         loop {
-            let wait = chunk_opened.map_or(max_age, |t| max_age.saturating_sub(t.elapsed()));
-            match records.recv_timeout(wait) {
+            let close_at = chunk_opened.map(|t| t + intervals.max_chunk_age);
+            let sync_at = unsynced.map(|t| t + intervals.fsync);
+            let received = match close_at.into_iter().chain(sync_at).min() {
+                Some(at) => records.recv_timeout(at.saturating_duration_since(Instant::now())),
+                None => records.recv().map_err(|_| RecvTimeoutError::Disconnected),
+            };
+            match received {
                 Ok(record) => {
                     self.write(record, maps, clouds)?;
                     chunk_opened.get_or_insert_with(Instant::now);
@@ -450,13 +491,27 @@ impl WriterThread {
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
             }
-            if chunk_opened.is_some_and(|t| t.elapsed() >= max_age) {
+            let now = Instant::now();
+            if close_at.is_some_and(|t| now >= t) {
                 self.writer.flush().map_err(|e| self.err(e))?;
                 chunk_opened = None;
+                unsynced.get_or_insert(now);
+            }
+            if sync_at.is_some_and(|t| now >= t) {
+                self.sync_data()?;
+                unsynced = None;
             }
         }
+        // `finish` writes the summary, footer and end magic and flushes the buffer.
         self.writer.finish().map_err(|e| self.err(e))?;
-        Ok(())
+        self.sync_data()
+    }
+
+    fn sync_data(&self) -> Result<(), LogError> {
+        self.sync.sync_data().map_err(|source| LogError::Sync {
+            path: self.path.clone(),
+            source,
+        })
     }
 
     fn err(&self, source: mcap::McapError) -> LogError {
