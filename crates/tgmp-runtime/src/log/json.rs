@@ -301,19 +301,23 @@ const FOXGLOVE_FLOAT32: u32 = 7;
 /// `tgmp/perception/elevation` as a `foxglove.Grid` in the world frame `map`: grid column `c`
 /// is map row `i` (along x), grid row `r` is map column `j` (along y), so Foxglove draws the
 /// cell at its true position.
+///
+/// A map whose `rows * cols` exceeds what the message holds ([`GRID_CAPACITY`]; the runtime
+/// rejects it) is logged with no cells and its dimensions under `overflow` (`rows`, `cols`), so
+/// that encoding it costs no more than a valid map and replay rejects it as the run did.
 pub fn encode_elevation(m: &ElevationMap) -> Vec<u8> {
     let (rows, cols) = (m.rows as usize, m.cols as usize);
-    let n = (rows * cols).min(GRID_CAPACITY);
-    let mut bytes = Vec::with_capacity(4 * n);
-    for j in 0..cols {
-        for i in 0..rows {
-            let k = i * cols + j;
-            if k < n {
-                bytes.extend_from_slice(&m.heights[k].to_le_bytes());
+    let fits = rows.checked_mul(cols).is_some_and(|n| n <= GRID_CAPACITY);
+    let mut bytes = Vec::new();
+    if fits {
+        bytes.reserve(4 * rows * cols);
+        for j in 0..cols {
+            for i in 0..rows {
+                bytes.extend_from_slice(&m.heights[i * cols + j].to_le_bytes());
             }
         }
     }
-    to_bytes(&json!({
+    let mut grid = json!({
         "timestamp": {"sec": m.time_ns / 1_000_000_000, "nsec": m.time_ns % 1_000_000_000},
         "frame_id": "map",
         "pose": {
@@ -322,11 +326,15 @@ pub fn encode_elevation(m: &ElevationMap) -> Vec<u8> {
         },
         "column_count": m.rows,
         "cell_size": {"x": float(m.resolution), "y": float(m.resolution)},
-        "row_stride": 4 * m.rows,
+        "row_stride": 4 * u64::from(m.rows),
         "cell_stride": 4,
         "fields": [{"name": "elevation", "offset": 0, "type": FOXGLOVE_FLOAT32}],
         "data": base64_encode(&bytes),
-    }))
+    });
+    if !fits {
+        grid["overflow"] = json!({"rows": m.rows, "cols": m.cols});
+    }
+    to_bytes(&grid)
 }
 
 /// `tgmp/perception/points` as a `foxglove.PointCloud`: the valid points as float32 x, y, z in
@@ -357,7 +365,8 @@ pub fn encode_points(c: &PointCloud) -> Vec<u8> {
     }))
 }
 
-/// Decodes [`encode_elevation`]; `sequence` is not part of a `foxglove.Grid` and comes back 0.
+/// Decodes [`encode_elevation`]; `sequence` is not part of a `foxglove.Grid` and comes back 0,
+/// and a map logged with `overflow` comes back with its dimensions and no cells.
 ///
 /// # Errors
 /// [`DecodeError`] naming the first bad field.
@@ -368,24 +377,37 @@ pub fn decode_elevation(bytes: &[u8]) -> Result<Box<ElevationMap>, DecodeError> 
     let pos = get(get(&v, "pose")?, "position")?;
     let origin = [read_f64(pos, "x")?, read_f64(pos, "y")?];
     let resolution = read_f64(get(&v, "cell_size")?, "x")?;
-    let rows = read_u64(&v, "column_count")? as usize;
+    let mut map = ElevationMap::zeroed_box();
+    map.time_ns = time_ns;
+    map.origin = origin;
+    map.resolution = resolution;
+    if let Some(overflow) = v.get("overflow") {
+        let dim = |key| {
+            u32::try_from(read_u64(overflow, key)?).map_err(|_| DecodeError::Field("overflow"))
+        };
+        map.rows = dim("rows")?;
+        map.cols = dim("cols")?;
+        return Ok(map);
+    }
+    let rows = u32::try_from(read_u64(&v, "column_count")?)
+        .map_err(|_| DecodeError::Field("column_count"))? as usize;
     let data = get(&v, "data")?
         .as_str()
         .ok_or(DecodeError::Field("data"))?;
     let raw = base64_decode(data).ok_or(DecodeError::Field("data"))?;
     let n = raw.len() / 4;
-    if rows == 0 || n % rows != 0 || n > GRID_CAPACITY {
-        return Err(DecodeError::Field("column_count"));
-    }
-    let cols = n / rows;
-    let mut map = ElevationMap::zeroed_box();
+    // An empty map (which the runtime rejects) has no columns to count.
+    let cols = match n {
+        0 => 0,
+        _ if rows == 0 || n % rows != 0 || n > GRID_CAPACITY => {
+            return Err(DecodeError::Field("column_count"));
+        }
+        _ => n / rows,
+    };
     for (k, chunk) in raw.chunks_exact(4).enumerate() {
         let (j, i) = (k / rows, k % rows);
         map.heights[i * cols + j] = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
     }
-    map.time_ns = time_ns;
-    map.origin = origin;
-    map.resolution = resolution;
     map.rows = rows as u32;
     map.cols = cols as u32;
     Ok(map)
@@ -509,5 +531,36 @@ mod tests {
                 .io
                 .is_none()
         );
+    }
+
+    #[test]
+    fn a_map_beyond_the_capacity_is_logged_without_cells_and_decodes_as_rejected() {
+        let mut m = ElevationMap::zeroed_box();
+        m.resolution = 0.05;
+        for (rows, cols) in [
+            (u32::MAX, u32::MAX),
+            (1 << 30, 3),
+            (257, 256),
+            (0, u32::MAX),
+        ] {
+            m.rows = rows;
+            m.cols = cols;
+            let start = std::time::Instant::now();
+            let bytes = encode_elevation(&m);
+            assert!(start.elapsed().as_secs_f64() < 1.0, "{rows} x {cols}");
+            assert!(bytes.len() < 1024, "{rows} x {cols}: {} bytes", bytes.len());
+            let v: Value = serde_json::from_slice(&bytes).unwrap();
+            let over = (rows as u64) * (cols as u64) > GRID_CAPACITY as u64;
+            assert_eq!(v.get("overflow").is_some(), over, "{rows} x {cols}");
+            assert_eq!(v["row_stride"], 4 * u64::from(rows));
+            assert_eq!(v["data"], "");
+            let back = decode_elevation(&bytes).unwrap();
+            if over {
+                assert_eq!((back.rows, back.cols), (rows, cols));
+                assert!(back.valid_heights().is_none(), "{rows} x {cols}");
+            } else {
+                assert_eq!(back.valid_heights().map(<[f32]>::len), Some(0));
+            }
+        }
     }
 }
