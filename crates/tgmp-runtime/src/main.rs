@@ -14,6 +14,7 @@ use tgmp_runtime::controller::Controller;
 use tgmp_runtime::ipc::demo::run_demo;
 use tgmp_runtime::ipc::perception::run_perception;
 use tgmp_runtime::ipc::{RunOptions, run};
+use tgmp_runtime::log::recover::{default_output, recover};
 use tgmp_runtime::policy::Policy;
 use tgmp_runtime::replay::{replay, run_metadata};
 use tgmp_runtime::robot::RobotLimits;
@@ -78,6 +79,17 @@ fn cli() -> Command {
                 ),
         )
         .subcommand(
+            Command::new("recover")
+                .about("Write the complete chunks of a log cut short (killed, power cut) to a finished MCAP file")
+                .arg(Arg::new("log").required(true).value_parser(value_parser!(PathBuf)))
+                .arg(
+                    Arg::new("out")
+                        .long("out")
+                        .value_parser(value_parser!(PathBuf))
+                        .help("the recovered MCAP file (default: LOG with .recovered.mcap)"),
+                ),
+        )
+        .subcommand(
             Command::new("perception")
                 .about("Run the perception process: points in, elevation maps out")
                 .arg(config())
@@ -132,6 +144,7 @@ fn main() -> ExitCode {
         Some(("run", m)) => cmd_run(m),
         Some(("check", m)) => cmd_check(m),
         Some(("replay", m)) => cmd_replay(m),
+        Some(("recover", m)) => cmd_recover(m),
         Some(("perception", m)) => cmd_perception(m),
         Some(("contract-template", m)) => cmd_template(m),
         Some(("demo", m)) => cmd_demo(m.get_one::<PathBuf>("bundle"), m.get_one::<PathBuf>("log")),
@@ -156,6 +169,9 @@ fn print_overview() {
     );
     println!(
         "  replay LOG.mcap [--policy P.onnx] --out NEW.mcap replay a log through the pipeline"
+    );
+    println!(
+        "  recover LOG.mcap [--out FIXED.mcap]              recover the complete chunks of a cut log"
     );
     println!("  perception [--config FILE] [--count N] [--log L]  points -> elevation maps");
     println!("  contract-template [--kp --kd --action-scale]     print a default policy contract");
@@ -341,6 +357,13 @@ fn cmd_replay(m: &ArgMatches) -> ExitCode {
     let policy = m.get_one::<PathBuf>("policy");
     match replay(log, policy.map(PathBuf::as_path), out) {
         Ok(s) => {
+            if !s.log.is_finished() {
+                eprintln!(
+                    "replay: {} is not a finished log: replayed {}; `tgmp-runtime recover` writes its complete part to a finished file",
+                    log.display(),
+                    s.log
+                );
+            }
             println!(
                 "replay: {} ticks, {} with the policy, {} bit-identical, {} mode mismatches, {} policy mismatches, max |diff| {:e}",
                 s.ticks,
@@ -360,6 +383,36 @@ fn cmd_replay(m: &ArgMatches) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => setup_error(&e.to_string()),
+    }
+}
+
+fn cmd_recover(m: &ArgMatches) -> ExitCode {
+    let Some(log) = m.get_one::<PathBuf>("log") else {
+        return setup_error("LOG is required");
+    };
+    let out = m
+        .get_one::<PathBuf>("out")
+        .cloned()
+        .unwrap_or_else(|| default_output(log));
+    match recover(log, &out) {
+        Ok(extent) => {
+            println!("recover: {}: {extent}", log.display());
+            println!(
+                "recover: wrote {} ({} messages, {} chunks recovered, {} bytes dropped)",
+                out.display(),
+                extent.messages,
+                extent.chunks,
+                extent.dropped_bytes()
+            );
+            if extent.attachments > 0 {
+                println!(
+                    "recover: {} attachments were not carried over",
+                    extent.attachments
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => setup_error(&format!("recover: {e}")),
     }
 }
 

@@ -5,8 +5,11 @@
 //! received state, map and operator command with its receive time, and a tick at every
 //! `tgmp/runtime/tick` record's time. With the logged policy the actions come out bit for bit
 //! as logged; with another policy the new actions are written to a new log for comparison.
+//!
+//! A log cut short (its process killed) replays up to its last complete chunk
+//! ([`crate::log::LogReader`]); [`ReplaySummary::log`] says what was dropped.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use crate::config::{ConfigError, RuntimeConfig, ServicesConfig};
@@ -14,7 +17,7 @@ use crate::contract::ContractError;
 use crate::controller::Controller;
 use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
 use crate::log::json::{self, DecodeError};
-use crate::log::{LogError, Logger};
+use crate::log::{Extent, LogError, LogReader, Logger};
 use crate::msg::{ElevationMap, OperatorCommand, RobotState};
 use crate::policy::{Policy, PolicyLoadError};
 use crate::robot::{RobotError, RobotLimits};
@@ -42,16 +45,17 @@ pub fn run_metadata(config: &RuntimeConfig, policy: &Policy) -> BTreeMap<String,
     meta
 }
 
-/// The `tgmp.run` metadata of a log's bytes, None when it has none.
+/// The `tgmp.run` metadata of a log's bytes (of its complete records, when it is cut short),
+/// None when it has none.
 ///
 /// # Errors
-/// The mcap error when the bytes are not a readable MCAP file.
+/// The mcap error when the bytes do not start as an MCAP file.
 pub fn read_run_metadata(
     bytes: &[u8],
 ) -> Result<Option<BTreeMap<String, String>>, mcap::McapError> {
     let mut meta = None;
-    for record in mcap::read::LinearReader::new(bytes)? {
-        if let mcap::records::Record::Metadata(m) = record?
+    for record in LogReader::new(bytes)?.skip_chunks() {
+        if let mcap::records::Record::Metadata(m) = record
             && m.name == RUN_METADATA
         {
             meta = Some(m.metadata);
@@ -152,8 +156,10 @@ pub enum ReplayError {
 }
 
 /// How the replayed actions compare with the logged ones.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ReplaySummary {
+    /// What was read of the log: all of it, or (for a log cut short) its complete chunks.
+    pub log: Extent,
     /// Ticks replayed.
     pub ticks: u64,
     /// Ticks where both the log and the replay ran the policy.
@@ -242,19 +248,32 @@ pub fn replay_with_config(
     let services = &config.services;
     let mut summary = ReplaySummary::default();
     let mut diff_tick = None;
-    for (index, message) in mcap::MessageStream::new(&bytes)
-        .map_err(mcap_err)?
-        .enumerate()
-    {
-        let message = message.map_err(mcap_err)?;
-        let topic = message.channel.topic.as_str();
-        let t = message.log_time;
-        let decode_err = |source| ReplayError::Decode {
-            index: index as u64,
-            topic: topic.to_owned(),
+    let mut reader = LogReader::new(&bytes).map_err(mcap_err)?;
+    let mut topics = HashMap::new();
+    let mut index = 0;
+    for record in reader.by_ref() {
+        let (header, data) = match record {
+            mcap::records::Record::Channel(c) => {
+                topics.insert(c.id, c.topic);
+                continue;
+            }
+            mcap::records::Record::Message { header, data } => (header, data),
+            _ => continue,
+        };
+        let topic = topics.get(&header.channel_id).ok_or_else(|| {
+            mcap_err(mcap::McapError::UnknownChannel(
+                header.sequence,
+                header.channel_id,
+            ))
+        })?;
+        let t = header.log_time;
+        let decode_err = move |source| ReplayError::Decode {
+            index,
+            topic: topic.clone(),
             source,
         };
-        if let Some(input) = LoggedInput::decode(services, topic, &message.data) {
+        index += 1;
+        if let Some(input) = LoggedInput::decode(services, topic, &data) {
             match input.map_err(decode_err)? {
                 LoggedInput::State(state) => {
                     controller.on_state(&state, t);
@@ -270,7 +289,7 @@ pub fn replay_with_config(
                 }
             }
         } else if topic == TICK_TOPIC {
-            let logged = json::decode_tick(&message.data).map_err(decode_err)?;
+            let logged = json::decode_tick(&data).map_err(decode_err)?;
             let out = controller.tick(logged.time_ns, logged.dt_s);
             summary.ticks += 1;
             if out.status.mode != logged.mode {
@@ -310,6 +329,7 @@ pub fn replay_with_config(
         }
     }
     summary.first_difference = diff_tick;
+    summary.log = reader.extent().clone();
     logger.status(controller.status());
     logger.finish()?;
     Ok(summary)
