@@ -605,3 +605,62 @@ impl WriterThread {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::LogReader;
+
+    #[test]
+    fn a_map_beyond_the_capacity_stalls_neither_the_writer_nor_its_shutdown() {
+        let path =
+            std::env::temp_dir().join(format!("tgmp-log-huge-map-{}.mcap", std::process::id()));
+        let (done, finished) = std::sync::mpsc::channel();
+        let file = path.clone();
+        std::thread::spawn(move || {
+            let mut log = Logger::create(
+                &file,
+                &LogConfig::default(),
+                &ServicesConfig::default(),
+                BTreeMap::new(),
+            )
+            .unwrap();
+            let mut map = ElevationMap::zeroed_box();
+            map.resolution = 0.05;
+            for (rows, cols) in [(u32::MAX, u32::MAX), (1 << 20, 1 << 20), (65_537, 1)] {
+                map.rows = rows;
+                map.cols = cols;
+                log.map(7, &map);
+            }
+            let _ = done.send(log.finish());
+        });
+        let summary = finished
+            .recv_timeout(Duration::from_secs(60))
+            .expect("the log writer stalled on a huge map")
+            .unwrap();
+        assert_eq!(
+            summary,
+            LogSummary {
+                messages: 3,
+                drops: 0
+            }
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        let mut reader = LogReader::new(&bytes).unwrap();
+        let maps: Vec<Vec<u8>> = reader
+            .by_ref()
+            .filter_map(|r| match r {
+                mcap::records::Record::Message { data, .. } => Some(data.into_owned()),
+                _ => None,
+            })
+            .collect();
+        assert!(reader.extent().is_finished());
+        assert_eq!(maps.len(), 3);
+        for data in maps {
+            assert!(data.len() < 1024, "{} bytes", data.len());
+            let back = json::decode_elevation(&data).unwrap();
+            assert!(back.valid_heights().is_none());
+        }
+    }
+}
