@@ -2,6 +2,7 @@
 //! process and the built-in demo.
 
 pub mod demo;
+pub mod notices;
 pub mod perception;
 pub mod run_loop;
 pub mod services;

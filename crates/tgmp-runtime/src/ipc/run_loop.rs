@@ -7,7 +7,8 @@
 //! (a failed receive) and a panic unwinding through it (a drop guard, [`DampOnExit`], sends it).
 //! Then the logger finishes its file. A tick whose command goes out more than one period after
 //! its scheduled time misses its deadline; `safety.max-missed-deadlines` consecutive misses
-//! damp (the controller's `DEADLINE_MISSED` fault).
+//! damp (the controller's `DEADLINE_MISSED` fault). Nothing in a tick writes to the terminal:
+//! failed sends and (with `verbose`) transitions go to the [`Reporter`] thread.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -20,8 +21,9 @@ use crate::controller::{ActionSource, Controller};
 use crate::latency::{Stage, StageLatencies};
 use crate::log::{LogError, LogSummary, Logger};
 use crate::msg::{ElevationMap, OperatorCommand, RobotCommand, RobotState, RuntimeStatus};
-use crate::state_machine::{Mode, fault};
+use crate::state_machine::Mode;
 
+use super::notices::Reporter;
 use super::services::{self, ServiceError};
 
 /// Errors of the loop.
@@ -33,6 +35,9 @@ pub enum RunError {
     /// The log could not be created or finished.
     #[error(transparent)]
     Log(#[from] LogError),
+    /// The terminal-notice thread could not be started.
+    #[error("cannot start the notice thread: {0}")]
+    Notices(std::io::Error),
 }
 
 /// Options of one run beyond the config.
@@ -113,6 +118,7 @@ pub fn run<P: ActionSource>(
     let mut summary = RunSummary::default();
     let mut latencies = StageLatencies::default();
     let status_every = u64::from(config.rates.status_every_ticks);
+    let mut reporter = Reporter::start(options.verbose).map_err(RunError::Notices)?;
     loop {
         let wait = next.saturating_duration_since(Instant::now());
         if node.wait(wait).is_err() {
@@ -166,12 +172,12 @@ pub fn run<P: ActionSource>(
         let publish_start = Instant::now();
         match services::send(&command_pub, &names.robot_command, out.command) {
             Ok(()) => summary.commands += 1,
-            Err(e) => eprintln!("tgmp-runtime: {e}"),
+            Err(e) => reporter.send_failed(e),
         }
         let transitioned = out.transitions.iter().any(Option::is_some);
         let publish_status = transitioned || out.status.tick.is_multiple_of(status_every);
         if publish_status && let Err(e) = services::send(&status_pub, &names.status, out.status) {
-            eprintln!("tgmp-runtime: {e}");
+            reporter.send_failed(e);
         }
         let log_start = Instant::now();
         latencies.record(
@@ -196,16 +202,8 @@ pub fn run<P: ActionSource>(
                 l.status(out.status);
             }
         }
-        if options.verbose {
-            for t in out.transitions.iter().flatten() {
-                eprintln!(
-                    "tgmp-runtime: {} -> {} ({}; faults: {})",
-                    t.from.name(),
-                    t.to.name(),
-                    t.reason.name(),
-                    fault::names(t.faults).collect::<Vec<_>>().join(", ")
-                );
-            }
+        for t in out.transitions.iter().flatten() {
+            reporter.transition(t);
         }
         latencies.record(Stage::Log, log_start.elapsed().as_nanos() as u64);
         summary.ticks += 1;
@@ -228,6 +226,7 @@ pub fn run<P: ActionSource>(
             l.command(&last);
         }
     }
+    reporter.finish();
     let status = *exit.controller.status();
     if let Some(l) = &logger {
         l.status(&status);
