@@ -84,19 +84,12 @@ fn a_sigkilled_runtime_loses_at_most_one_chunk_interval_of_its_log() {
         "a killed runtime finished its log"
     );
     let fixed = dir.path("fixed.mcap");
-    let out = runtime()
-        .arg("recover")
-        .arg(&log)
-        .arg("--out")
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (stdout, _) = runtime_ok(&[
+        "recover".as_ref(),
+        log.as_os_str(),
+        "--out".as_ref(),
+        fixed.as_os_str(),
+    ]);
     assert!(stdout.contains("complete chunks"), "{stdout}");
     let recovered = read_log(&fixed);
     let recovered_ticks = ticks(&recovered);
@@ -131,19 +124,12 @@ fn a_sigkilled_runtime_loses_at_most_one_chunk_interval_of_its_log() {
 
     // Replay reads the cut log up to its last complete chunk, says so, and reproduces it.
     let replayed = dir.path("replayed.mcap");
-    let out = runtime()
-        .arg("replay")
-        .arg(&log)
-        .arg("--out")
-        .arg(&replayed)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "{}{stderr}",
-        String::from_utf8_lossy(&out.stdout)
-    );
+    let (_, stderr) = runtime_ok(&[
+        "replay".as_ref(),
+        log.as_os_str(),
+        "--out".as_ref(),
+        replayed.as_os_str(),
+    ]);
     assert!(stderr.contains("is not a finished log"), "{stderr}");
     assert!(stderr.contains("tgmp-runtime recover"), "{stderr}");
     assert_eq!(ticks(&read_log(&replayed)).len(), recovered_ticks.len());

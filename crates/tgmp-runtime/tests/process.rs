@@ -360,19 +360,12 @@ fn replay_reproduces_the_logged_actions_bit_for_bit() {
     run_with_publisher(&config, &["--duration", "3"], None, 100, &log);
 
     let same = dir.path("same.mcap");
-    let out = runtime()
-        .arg("replay")
-        .arg(&log)
-        .arg("--out")
-        .arg(&same)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    runtime_ok(&[
+        "replay".as_ref(),
+        log.as_os_str(),
+        "--out".as_ref(),
+        same.as_os_str(),
+    ]);
     let original = read_log(&log);
     let replayed = read_log(&same);
     let actions = |l: &[(String, u64, Value)]| -> Vec<Value> {
@@ -386,17 +379,14 @@ fn replay_reproduces_the_logged_actions_bit_for_bit() {
     assert_eq!(a, b, "replayed actions differ");
 
     let diff = dir.path("other.mcap");
-    let out = runtime()
-        .arg("replay")
-        .arg(&log)
-        .arg("--policy")
-        .arg(&other)
-        .arg("--out")
-        .arg(&diff)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}");
+    let (stdout, _) = runtime_ok(&[
+        "replay".as_ref(),
+        log.as_os_str(),
+        "--policy".as_ref(),
+        other.as_os_str(),
+        "--out".as_ref(),
+        diff.as_os_str(),
+    ]);
     assert!(stdout.contains("first differing tick"), "{stdout}");
     assert_ne!(actions(&read_log(&diff)), a);
 }

@@ -118,6 +118,16 @@ pub fn runtime() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tgmp-runtime"))
 }
 
+/// Runs `tgmp-runtime ARGS` to completion and returns its (stdout, stderr); fails the test,
+/// showing both, when it exits non-zero.
+pub fn runtime_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> (String, String) {
+    let out = runtime().args(args).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stdout}{stderr}");
+    (stdout, stderr)
+}
+
 pub fn publisher() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tgmp-state-publisher"))
 }
