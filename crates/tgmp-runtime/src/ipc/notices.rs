@@ -5,6 +5,7 @@
 //! a notice that finds the channel full is counted, not waited for, and the count is printed
 //! when the reporter finishes.
 
+use std::io::Write;
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::thread::JoinHandle;
 
@@ -42,7 +43,7 @@ impl Reporter {
         let (sender, receiver) = mpsc::sync_channel(CAPACITY);
         let thread = std::thread::Builder::new()
             .name("tgmp-notices".into())
-            .spawn(move || print_all(&receiver))?;
+            .spawn(move || print_all(&receiver, &mut std::io::stderr()))?;
         Ok(Self {
             sender: Some(sender),
             thread: Some(thread),
@@ -104,18 +105,21 @@ impl Drop for Reporter {
     }
 }
 
-fn print_all(receiver: &Receiver<Notice>) {
+/// Writes one line per notice to `out` until the loop's end of the channel is dropped; a write
+/// error (a closed terminal) is ignored, the loop must not depend on it.
+fn print_all(receiver: &Receiver<Notice>, out: &mut impl Write) {
     while let Ok(notice) = receiver.recv() {
-        match notice {
-            Notice::Transition(t) => eprintln!(
+        let _ = match notice {
+            Notice::Transition(t) => writeln!(
+                out,
                 "tgmp-runtime: {} -> {} ({}; faults: {})",
                 t.from.name(),
                 t.to.name(),
                 t.reason.name(),
                 fault::names(t.faults).collect::<Vec<_>>().join(", ")
             ),
-            Notice::SendFailed(e) => eprintln!("tgmp-runtime: {e}"),
-        }
+            Notice::SendFailed(e) => writeln!(out, "tgmp-runtime: {e}"),
+        };
     }
 }
 
@@ -169,9 +173,37 @@ mod tests {
     }
 
     #[test]
-    fn finish_prints_what_is_queued_and_stops_the_thread() {
+    fn every_queued_notice_is_printed_once_the_loop_lets_go() {
+        let (sender, receiver) = mpsc::sync_channel(CAPACITY);
+        let mut reporter = Reporter {
+            sender: Some(sender),
+            thread: None,
+            verbose: true,
+            dropped: 0,
+        };
+        reporter.transition(&transition());
+        reporter.send_failed(ServiceError::Busy {
+            name: "tgmp/robot/command".into(),
+            max: 1,
+        });
+        reporter.finish();
+        let mut out = Vec::new();
+        print_all(&receiver, &mut out);
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<_> = text.lines().collect();
+        assert_eq!(lines.len(), 2, "{text}");
+        assert!(
+            lines[0].starts_with("tgmp-runtime: standing -> walking ("),
+            "{text}"
+        );
+        assert!(lines[1].contains("tgmp/robot/command"), "{text}");
+    }
+
+    #[test]
+    fn the_started_thread_ends_when_the_reporter_finishes() {
         let mut reporter = Reporter::start(true).unwrap();
         reporter.transition(&transition());
+        assert_eq!(reporter.dropped(), 0);
         reporter.finish();
     }
 }
