@@ -220,7 +220,8 @@ class KuavoEnv:
         terminated, truncated, finished = self._episode_ends(flags, info)
         s.terminated = terminated
         reward = self._rewards(s, log)
-        info["expert_state_next"] = self._tensor(self._expert_state())
+        expert = self._expert_state()
+        info["expert_state_next"] = self._tensor(expert)
         info["final_joint_pos"] = self.q.copy()
         info["final_joint_torque"] = self.tau.copy()
         info["final_joint_acc"] = self.qdd.copy()
@@ -235,8 +236,9 @@ class KuavoEnv:
             self._reset_ids(done_ids)
             self._read_state()
             self._geometry()
+            expert[done_ids] = self._expert_state(done_ids)
         log["curriculum/mean_row"] = float(self.row.mean())
-        obs = self._observations()
+        obs = self._observations(expert)
         return (
             obs,
             self._tensor(reward),
@@ -532,9 +534,11 @@ class KuavoEnv:
             return 0.0
         return self.rng.uniform(-scale, scale, size=shape)
 
-    def _expert_state(self) -> np.ndarray:
-        """(N, 64) s_t = [q, qdot, p_ee root frame] (`tgmp.ExpertStateBuilder`)."""
-        return self.expert_builder.build(np.ascontiguousarray(self.q), np.ascontiguousarray(self.qd))
+    def _expert_state(self, ids: np.ndarray | None = None) -> np.ndarray:
+        """(N, 64) s_t = [q, qdot, p_ee root frame] (`tgmp.ExpertStateBuilder`), or (K, 64) of
+        robots ``ids`` only."""
+        q, qd = (self.q, self.qd) if ids is None else (self.q[ids], self.qd[ids])
+        return self.expert_builder.build(np.ascontiguousarray(q), np.ascontiguousarray(qd))
 
     def _privileged(self) -> np.ndarray:
         v = self.variant
@@ -558,9 +562,10 @@ class KuavoEnv:
             axis=1,
         )
 
-    def _observations(self) -> EnvObs:
+    def _observations(self, expert: np.ndarray | None = None) -> EnvObs:
         """This step's observations: the (noisy) actor frame and scan through the observation path,
-        the critic's privileged extras beside them."""
+        the critic's privileged extras beside them; ``expert`` is this state's (N, 64) expert
+        state when the caller has it already (computed here otherwise)."""
         dr, n = self.cfg.domain_rand, self.num_envs
         frame = ActorFrame(
             base_ang_vel=self.base_ang_vel + self._noise(dr.noise_ang_vel, (n, 3)),
@@ -579,7 +584,7 @@ class KuavoEnv:
             command=self._tensor(proprio[:, HISTORY_DIM:]),
             height_scan=self._tensor(scan),
             critic=self._tensor(critic),
-            expert_state=self._tensor(self._expert_state()),
+            expert_state=self._tensor(self._expert_state() if expert is None else expert),
         )
 
     def _tensor(self, x: np.ndarray) -> torch.Tensor:
