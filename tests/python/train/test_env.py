@@ -145,9 +145,9 @@ def test_same_seed_same_actions_same_trajectory_bit_for_bit() -> None:
     assert not all(torch.equal(x, y) for x, y in zip(a[:10], c[:10], strict=True))
 
 
-def evaluation_env() -> KuavoEnv:
+def evaluation_env(kind: str = "stage") -> KuavoEnv:
     cfg = EnvConfig(
-        num_envs=2, domain_rand=DomainRandConfig(enabled=False), evaluation=EvalConfig(kinds=("stage",))
+        num_envs=2, domain_rand=DomainRandConfig(enabled=False), evaluation=EvalConfig(kinds=(kind,))
     )
     cfg.sim.nthread = 2
     return KuavoEnv(cfg, evaluation=True)
@@ -168,6 +168,33 @@ def test_evaluation_success_when_the_goal_line_is_crossed() -> None:
     assert not terminated[0]
     assert env.success_rates() == {"stage": 1.0}
     env.close()
+
+
+def test_the_flat_evaluation_tile_is_crossed_forward_at_the_evaluation_speed() -> None:
+    """Flat ground in evaluation is walked like the other tiles: forward command, goal line, success.
+
+    In training the same kind is walked with the flat-tile command modes and has no goal."""
+    env = evaluation_env("flat")
+    tiles = env.grid.tiles
+    heading = tiles.heading[env.tile[0]]
+    forward = np.array([np.cos(heading), np.sin(heading)])
+    assert (tiles.goal[env.tile[0], :2] - tiles.start[env.tile[0], :2]) @ forward > 6.0
+    np.testing.assert_array_equal(env.commands[:, 0], env.cfg.evaluation.forward_speed)
+    np.testing.assert_array_equal(env.commands[:, 1], 0.0)
+    goal = tiles.goal[env.tile[0]]
+    env.place(
+        np.array([0]),
+        base_pos=np.array([[goal[0] + 0.2, goal[1], goal[2] + env.cfg.robot.base_height]]),
+        base_quat=np.array([[1.0, 0.0, 0.0, 0.0]]),
+        q=np.asarray(env.cfg.robot.q0)[None],
+    )
+    _, _, _, _, info = env.step(torch.zeros(2, 26))
+    assert info["outcome"].tolist() == [Outcome.SUCCESS, Outcome.RUNNING]
+    assert env.success_rates() == {"flat": 1.0}
+    env.close()
+    training = KuavoEnv(small_config(("flat",)))
+    assert not training.grid.tiles.traversal.any()
+    training.close()
 
 
 def test_evaluation_failure_on_a_non_foot_collision() -> None:

@@ -19,7 +19,7 @@ EVAL_KINDS = EvalConfig().kinds
 
 
 def eval_env(
-    seed: int, num_envs: int = 7, kinds: tuple[str, ...] = EVAL_KINDS, stiff: bool = False, **evaluation
+    seed: int, num_envs: int = 8, kinds: tuple[str, ...] = EVAL_KINDS, stiff: bool = False, **evaluation
 ) -> KuavoEnv:
     cfg = EnvConfig(
         num_envs=num_envs,
@@ -67,7 +67,7 @@ def test_evaluation_starts_lie_within_the_configured_bounds_on_the_start_platfor
     assert np.all(np.abs(dq) <= ev.start_joint_noise + eps)
     limits = env.layout.joint_limits
     assert np.all((env.q >= limits[:, 0]) & (env.q <= limits[:, 1]))
-    # 28 draws per quantity spread over their range (uniform: each half is hit with certainty in practice).
+    # 32 draws per quantity spread over their range (uniform: each half is hit with certainty in practice).
     for x, half in ((along, 0.1), (across, 0.1), (yaw, 0.1), (dq, 0.02)):
         assert x.min() < -0.5 * half and x.max() > 0.5 * half
     # The robot stands on the platform: the ground under the base is the start's ground.

@@ -308,11 +308,13 @@ def test_protocol_from_the_environment_to_the_rate() -> None:
 
 
 def test_evaluation_terrains_are_the_papers() -> None:
-    """The environment's evaluation terrains are the paper's seven, with the paper's parameters."""
+    """The environment's evaluation terrains are the paper's seven, with the paper's parameters, and flat
+    ground walked forward."""
     eval_config, termination_config, _, _ = environment_modules()
     cfg = eval_config()
-    assert sorted(cfg.kinds) == sorted(EVAL_TERRAINS)
-    assert in_table_order(list(cfg.kinds)) == list(EVAL_TERRAINS)
+    assert sorted(cfg.kinds[:-1]) == sorted(EVAL_TERRAINS) and cfg.kinds[-1] == "flat"
+    assert cfg.params["flat"] == {"mode": "forward"}
+    assert in_table_order(list(cfg.kinds)) == [*EVAL_TERRAINS, "flat"]
     paper = {
         "gap": 0.4,
         "beam": 0.35,

@@ -343,8 +343,20 @@ class TerminationConfig:
 class EvalConfig:
     """The paper's success-rate protocol: cross an 8 m x 8 m tile within a time limit."""
 
-    kinds: tuple[str, ...] = ("stage", "stairs_up", "stairs_down", "slope_up", "slope_down", "gap", "beam")
-    """The seven evaluation terrains."""
+    kinds: tuple[str, ...] = (
+        "stage",
+        "stairs_up",
+        "stairs_down",
+        "slope_up",
+        "slope_down",
+        "gap",
+        "beam",
+        "flat",
+    )
+    """The evaluation tiles: the seven terrains of the paper's success-rate table, then flat ground
+    (walked forward across at `forward_speed` like the others; its trials feed the naturalness and
+    diversity metrics, which the paper computes over all terrains, flat included, and its success rate
+    is not a column of the paper's table)."""
     params: dict[str, dict[str, Any]] = field(
         default_factory=lambda: {
             "stage": {"height": 0.3},
@@ -354,6 +366,7 @@ class EvalConfig:
             "slope_down": {"angle": 15.0},
             "gap": {"width": 0.4},
             "beam": {"width": 0.35},
+            "flat": {"mode": "forward"},
         }
     )
     """Generator parameters of each evaluation terrain (docs/specification.md section 4)."""

@@ -28,7 +28,8 @@ class TileTable:
         goal: (T, 3) a point of the goal line, m.
         goal_direction: (T, 2) unit direction in which the goal line is crossed.
         size: (T, 2) tile extent along x and y, m.
-        traversal: (T,) whether the tile is crossed forward (every kind but flat).
+        traversal: (T,) whether the tile is crossed forward towards its goal line at the traverse speed
+            (every training kind but flat; every evaluation tile, flat included).
     """
 
     kinds: np.ndarray
@@ -47,9 +48,13 @@ class TerrainGrid:
         rows: rows[r][c] is the (kind, params) of the tile at difficulty r, column c.
         pitch: Tile spacing along x and y, m.
         seed: Generator seed (tile (r, c) uses seed + r * num_cols + c).
+        flat_traversal: Flat tiles are crossed forward too (the evaluation tiles) rather than walked
+            with the flat-tile command modes (training).
     """
 
-    def __init__(self, rows: list[list[tuple[str, dict]]], pitch: float, seed: int):
+    def __init__(
+        self, rows: list[list[tuple[str, dict]]], pitch: float, seed: int, flat_traversal: bool = False
+    ):
         self.num_rows = len(rows)
         self.num_cols = len(rows[0])
         tiles = [
@@ -62,7 +67,7 @@ class TerrainGrid:
             for r, row in enumerate(rows)
         ]
         self.terrain = tgmp.Terrain.grid(tiles, (pitch, pitch))
-        self.tiles = _tile_table(self.terrain.tiles)
+        self.tiles = _tile_table(self.terrain.tiles, flat_traversal)
         self.col_kinds = [kind for kind, _ in rows[0]]
 
     @classmethod
@@ -85,7 +90,8 @@ class TerrainGrid:
 
     @classmethod
     def evaluation(cls, cfg: EvalConfig, tile_size: float, seed: int) -> TerrainGrid:
-        """One row of the evaluation tiles (the paper's seven terrains).
+        """One row of the evaluation tiles (the paper's seven terrains and flat ground), each crossed
+        forward to its goal line.
 
         Raises:
             ValueError: An evaluation kind has no parameters configured.
@@ -95,7 +101,7 @@ class TerrainGrid:
             if kind not in cfg.params:
                 raise ValueError(f"EvalConfig.params has no entry for kind {kind!r}")
             row.append((kind, dict(cfg.params[kind])))
-        return cls([row], tile_size, seed)
+        return cls([row], tile_size, seed, flat_traversal=True)
 
     def tile_id(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:
         """(K,) tile ids of grid cells (row, col)."""
@@ -106,7 +112,7 @@ class TerrainGrid:
         return self.terrain.to_mjcf()
 
 
-def _tile_table(tiles: list) -> TileTable:
+def _tile_table(tiles: list, flat_traversal: bool) -> TileTable:
     def attr(name: str) -> list:
         return [getattr(t, name) for t in tiles]
 
@@ -118,5 +124,5 @@ def _tile_table(tiles: list) -> TileTable:
         goal=np.array(attr("goal"), dtype=np.float64),
         goal_direction=np.array(attr("goal_direction"), dtype=np.float64),
         size=np.array(attr("size"), dtype=np.float64),
-        traversal=kinds != "flat",
+        traversal=(kinds != "flat") | flat_traversal,
     )
