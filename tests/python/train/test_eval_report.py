@@ -21,16 +21,20 @@ import matplotlib.image
 import numpy as np
 import pytest
 import torch
+from sklearn.decomposition import PCA
+from sklearn.metrics import silhouette_score as sk_silhouette_score
 from tgmp_train.eval.metrics import MetricsConfig, evaluate_rollouts
 from tgmp_train.eval.policies import load_policy
 from tgmp_train.eval.report import FIGURES, main, write_report
 from tgmp_train.eval.rollouts import MethodRollouts, save_reference
-from tgmp_train.eval.terrains import EVAL_TERRAINS, TABLE_COLUMNS
+from tgmp_train.eval.terrains import ALL_TERRAINS, EVAL_TERRAINS, TABLE_COLUMNS, column_title
 from tgmp_train.eval.trials import EvalStep, run_trials
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM, SCAN_SHAPE
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Every failure cause of the environment: the paper's four, then the fall it does not have.
+FAILURES = ("non_foot_contact", "joint_limit", "joint_acc", "timeout", "fall")
 
 
 @dataclass
@@ -42,9 +46,10 @@ class _Obs:
 class ScriptedEvalEnv:
     """Constructed evaluation environment (test only, no physics).
 
-    Robot ``i`` stands on terrain ``EVAL_TERRAINS[i % 7]``. Its k-th trial lasts ``12 + (i + 2 k) % 9``
-    steps and ends with ``"fall"`` when ``(k + i // 7) % (2 + (j + bias) % 5) == 0`` (j: the terrain's
-    index, ``bias``: one per method), with ``"success"`` otherwise. Joint positions are ``0.1 * action``,
+    Robot ``i`` stands on terrain ``ALL_TERRAINS[i % 8]`` (the paper's seven and flat). Its k-th trial lasts
+    ``12 + (i + 2 k) % 9`` steps and fails when ``(k + i // 8) % (2 + (j + bias) % 5) == 0`` (j: the
+    terrain's index, ``bias``: one per method), with cause ``FAILURES[(k + i) % 5]``, and ends with
+    ``"success"`` otherwise. Joint positions are ``0.1 * action``,
     torques ``10 * q`` and accelerations ``-100 * q``. Every trial is logged with its start step and its
     per-step joint positions.
     """
@@ -53,7 +58,7 @@ class ScriptedEvalEnv:
         self.num_envs = num_envs
         self.dt = 0.02
         self.time_limit = 1.0
-        self.robot_terrains = np.array([EVAL_TERRAINS[i % 7] for i in range(num_envs)])
+        self.robot_terrains = np.array([ALL_TERRAINS[i % 8] for i in range(num_envs)])
         self.bias = bias
         self.generator = torch.Generator().manual_seed(seed)
         self.clock = 0
@@ -66,8 +71,8 @@ class ScriptedEvalEnv:
         return 12 + (i + 2 * int(self.trial[i])) % 9
 
     def _outcome(self, i: int) -> str:
-        j = EVAL_TERRAINS.index(self.robot_terrains[i])
-        return "fall" if (int(self.trial[i]) + i // 7) % (2 + (j + self.bias) % 5) == 0 else "success"
+        j, k = ALL_TERRAINS.index(self.robot_terrains[i]), int(self.trial[i])
+        return FAILURES[(k + i) % 5] if (k + i // 8) % (2 + (j + self.bias) % 5) == 0 else "success"
 
     def _begin(self, i: int) -> dict:
         entry = {"robot": i, "terrain": self.robot_terrains[i], "start": self.clock, "q": []}
@@ -77,7 +82,7 @@ class ScriptedEvalEnv:
 
     def _obs(self) -> _Obs:
         proprio = torch.randn(self.num_envs, PROPRIO_DIM, generator=self.generator)
-        index = torch.tensor([EVAL_TERRAINS.index(k) for k in self.robot_terrains], dtype=torch.float32)
+        index = torch.tensor([ALL_TERRAINS.index(k) for k in self.robot_terrains], dtype=torch.float32)
         return _Obs(proprio, index[:, None].expand(-1, SCAN_DIM).contiguous() * 0.1)
 
     def reset(self) -> _Obs:
@@ -113,11 +118,11 @@ def save_checkpoint(model: ActorCritic, path: Path) -> Path:
 
 
 def test_run_trials_counts_and_records_the_first_trials_per_terrain() -> None:
-    env = ScriptedEvalEnv(num_envs=14, bias=0)
+    env = ScriptedEvalEnv(num_envs=16, bias=0)
     policy = LinearPolicy(0)
     trials, record = 9, 3
     terrains = run_trials(env, policy, trials, record, progress=False)
-    assert list(terrains) == list(EVAL_TERRAINS)
+    assert list(terrains) == list(ALL_TERRAINS)
     finished = [e for e in env.log if len(e["q"]) == 12 + (e["robot"] + 2 * trial_number(env, e)) % 9]
     ordered = sorted(finished, key=lambda e: (e["start"], e["robot"]))
     for kind, rollouts in terrains.items():
@@ -203,21 +208,40 @@ def constructed_reference(rng: np.random.Generator) -> dict[str, list[np.ndarray
     t = np.arange(300)[:, None] * 0.02
     return {
         kind: [0.05 * (1 + i) * np.sin(2 * np.pi * t + rng.uniform(0, 6, size=(1, 26))) for _ in range(2)]
-        for i, kind in enumerate(EVAL_TERRAINS)
+        for i, kind in enumerate(ALL_TERRAINS)
     }
+
+
+def failure_counts(terrains: dict, kinds: tuple[str, ...] | list[str]) -> dict[str, int]:
+    """Failed trials per cause over some terrains, counted from the recorded outcomes."""
+    outcomes = np.concatenate([terrains[k].outcomes for k in kinds])
+    return {c: int(np.sum(outcomes == c)) for c in FAILURES}
+
+
+def sklearn_silhouette(rollouts: MethodRollouts, steps: int = 700) -> float:
+    """The diversity score recomputed with scikit-learn: PCA to 10 dimensions, silhouette by terrain."""
+    frames = [rollouts.terrains[k].diversity_trajectory(steps) for k in ALL_TERRAINS]
+    labels = np.concatenate([np.full(f.shape[0], k) for f, k in zip(frames, ALL_TERRAINS, strict=True)])
+    features = PCA(n_components=10).fit_transform(np.concatenate(frames))
+    return float(sk_silhouette_score(features, labels))
 
 
 def test_report_command_end_to_end_on_constructed_rollouts(tmp_path: Path) -> None:
     """Constructed rollouts (ScriptedEvalEnv, not a simulation) through the CLI to every table and plot."""
     trials, record = 12, 4
-    paths, expected_rates = [], {}
+    paths, expected_rates, failures, flat_failures, silhouettes = [], {}, {}, {}, {}
     for name, bias, seed in (("Baseline RL", 0, 0), ("AMP", 1, 1), ("Ours", 2, 2)):
-        env = ScriptedEvalEnv(num_envs=21, bias=bias, seed=seed)
+        env = ScriptedEvalEnv(num_envs=24, bias=bias, seed=seed)
         terrains = run_trials(env, LinearPolicy(seed), trials, record, progress=False)
         method = MethodRollouts(name, terrains)
         paths.append(tmp_path / f"{name.replace(' ', '_')}.npz")
         method.save(paths[-1])
         expected_rates[name] = {k: float(np.mean(r.outcomes == "success")) for k, r in terrains.items()}
+        failures[name] = failure_counts(terrains, EVAL_TERRAINS)
+        flat_failures[name] = failure_counts(terrains, ["flat"])
+        silhouettes[name] = sklearn_silhouette(MethodRollouts.load(paths[-1]))
+    # Every cause occurs on the table's terrains, and fall among them: the breakdown is not vacuous.
+    assert all(failures["Ours"][c] > 0 for c in FAILURES)
     reference = tmp_path / "motion.npz"
     save_reference(reference, constructed_reference(np.random.default_rng(0)), dt=0.01)
     out = tmp_path / "report"
@@ -245,6 +269,7 @@ def test_report_command_end_to_end_on_constructed_rollouts(tmp_path: Path) -> No
         check_png(out / name)
         assert files.figures[key] == out / name
     markdown = (out / "report.md").read_text()
+    # The paper's table: its seven columns, flat ground not among them.
     rows = table_rows(markdown, "## Success rate (%)")
     assert rows[0] == ["**Method**", *[f"**{TABLE_COLUMNS[k]}**" for k in EVAL_TERRAINS]]
     assert [r[0] for r in rows[2:]] == ["Baseline RL", "AMP", "Ours"]
@@ -258,12 +283,36 @@ def test_report_command_end_to_end_on_constructed_rollouts(tmp_path: Path) -> No
         best = max(expected_rates[name][kind] for name in expected_rates)
         for row in rows[2:]:
             assert row[column].startswith("**") == (expected_rates[row[0]][kind] == best)
+    # Failures on the table's terrains: the paper's four causes, then the fall apart, marked as not theirs.
+    paper_causes = table_rows(markdown, "### Failed trials by cause")
+    assert paper_causes[0] == ["Method", "Non-foot contact", "Joint limit", "Joint acceleration", "Time-out"]
+    for row in paper_causes[2:]:
+        assert [int(c) for c in row[1:]] == [failures[row[0]][c] for c in FAILURES[:4]]
+    others = table_rows(markdown, "Not failure causes of the paper")
+    assert others[0] == ["Method", "Fall (base too low or too tilted)"]
+    assert {row[0]: int(row[1]) for row in others[2:]} == {n: f["fall"] for n, f in failures.items()}
+    # Flat ground: its success rate and failures in a section of their own, after the paper's table.
+    flat_section = markdown.split("## Success rate outside the paper's table: Flat", 1)[1]
+    flat = table_rows(flat_section, "not in the paper)")
+    assert flat[0] == ["Method", "Flat"]
+    for row in flat[2:]:
+        assert float(row[1].split()[0]) == pytest.approx(100 * expected_rates[row[0]]["flat"], abs=0.005)
+    flat_causes = table_rows(flat_section, "The paper's failure causes:")
+    for row in flat_causes[2:]:
+        assert [int(c) for c in row[1:]] == [flat_failures[row[0]][c] for c in FAILURES[:4]]
     results = json.loads((out / "results.json").read_text())
+    assert results["success_table_terrains"] == list(EVAL_TERRAINS) and results["other_terrains"] == ["flat"]
     assert [m["name"] for m in results["methods"]] == ["Baseline RL", "AMP", "Ours"]
-    for method in results["methods"]:
-        assert set(method["mmd"]) == set(EVAL_TERRAINS)
-        assert method["mean_mmd"] == pytest.approx(np.mean([v["mmd"] for v in method["mmd"].values()]))
-        assert -1.0 <= method["silhouette"] <= 1.0
+    # Naturalness per terrain, flat included, and their mean (the paper's single figure) in the table.
+    mmd_rows = table_rows(markdown, "## Naturalness")
+    assert mmd_rows[0] == ["Method", *[column_title(k) for k in ALL_TERRAINS], "Mean"]
+    for method, row in zip(results["methods"], mmd_rows[2:], strict=True):
+        assert list(method["mmd"]) == list(ALL_TERRAINS)
+        per_terrain = [method["mmd"][k]["mmd"] for k in ALL_TERRAINS]
+        assert method["mean_mmd"] == pytest.approx(np.mean(per_terrain))
+        assert [float(c) for c in row[1:]] == pytest.approx([*per_terrain, np.mean(per_terrain)], abs=5e-5)
+        # Diversity over all terrains, flat included: scikit-learn's PCA and silhouette on the same frames.
+        assert method["silhouette"] == pytest.approx(silhouettes[method["name"]], abs=1e-6)
         assert method["smoothness"]["torque"]["mean"] > 0
         assert math.isfinite(method["smoothness"]["acceleration"]["std"])
         for s in method["success"].values():
@@ -277,7 +326,7 @@ def test_report_command_end_to_end_on_constructed_rollouts(tmp_path: Path) -> No
 
 def test_report_from_metrics_without_motion_data(tmp_path: Path) -> None:
     """Without motion data the MMD figure and table are skipped, everything else is written."""
-    env = ScriptedEvalEnv(num_envs=7, bias=0)
+    env = ScriptedEvalEnv(num_envs=8, bias=0)
     terrains = run_trials(env, LinearPolicy(3), 4, 2, progress=False)
     report = evaluate_rollouts(
         MethodRollouts("Ours", terrains), None, MetricsConfig(tsne_points_per_terrain=20)
@@ -305,7 +354,7 @@ def test_report_command_through_the_real_environment(tmp_path: Path) -> None:
     q0, scale = [float(v) for v in robot.q0], float(robot.action_scale)
     policy = export_tiny(tiny_actor_critic(4), tmp_path / "tiny.onnx", q0=q0, action_scale=scale)
     out = tmp_path / "report"
-    common = ["--env-config", str(settings), "--num-envs", "7", "--trials", "2", "--record-trials", "1"]
+    common = ["--env-config", str(settings), "--num-envs", "8", "--trials", "2", "--record-trials", "1"]
     common += ["--onnx-backend", backend, "--output-dir", str(out), "--no-progress"]
     files = main(
         ["--policies", str(policy), "--names", "tiny", *common, "--metrics.tsne-points-per-terrain", "5"]
@@ -315,10 +364,13 @@ def test_report_command_through_the_real_environment(tmp_path: Path) -> None:
     assert {"success", "smoothness"} <= set(files.figures)
     results = json.loads(files.results.read_text())
     (method,) = results["methods"]
-    assert sorted(method["success"]) == sorted(EVAL_TERRAINS)
+    assert list(method["success"]) == list(ALL_TERRAINS)  # flat ground included
     for s in method["success"].values():
         assert s["trials"] == 2
     recorded = MethodRollouts.load(out / "rollouts" / "tiny.npz")
+    assert sorted(recorded.terrains) == sorted(ALL_TERRAINS)
+    # The silhouette of the report is over all eight terrains' frames, flat included.
+    assert method["silhouette"] == pytest.approx(sklearn_silhouette(recorded), abs=1e-6)
     for rollouts in recorded.terrains.values():
         assert set(rollouts.outcomes.tolist()) <= {
             "success",

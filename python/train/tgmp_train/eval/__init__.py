@@ -18,9 +18,10 @@ from tgmp_train.eval.naturalness import clip_mmd, median_heuristic, mmd2
 from tgmp_train.eval.rollouts import MethodRollouts, TerrainRollouts, load_reference, save_reference
 from tgmp_train.eval.smoothness import smoothness
 from tgmp_train.eval.success import SuccessRate, success_rate, wilson_interval
-from tgmp_train.eval.terrains import EVAL_TERRAINS, TABLE_COLUMNS
+from tgmp_train.eval.terrains import ALL_TERRAINS, EVAL_TERRAINS, TABLE_COLUMNS
 
 __all__ = [
+    "ALL_TERRAINS",
     "EVAL_TERRAINS",
     "TABLE_COLUMNS",
     "EvalError",

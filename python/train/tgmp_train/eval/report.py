@@ -8,10 +8,11 @@ Usage::
 Each entry of ``--policies`` is an exported ``.onnx`` file (run by the runtime's tract inference, or
 onnxruntime), a ``.pt`` checkpoint of the training runner, or an ``.npz`` of recorded rollouts (from an
 earlier run's ``rollouts/``, evaluated again without simulation). Policies run in the MuJoCo environment's
-evaluation mode on the seven evaluation terrains. The output directory receives ``report.md`` (the
-success-rate table in the layout of the paper's table, rows = methods, columns = terrains, then the
-intervals, naturalness, diversity and smoothness tables), ``results.json``, the PNG figures
-``success_rates.png``, ``mmd.png``, ``tsne.png``, ``smoothness.png``, and ``rollouts/<method>.npz``.
+evaluation mode on the seven evaluation terrains and on flat ground. The output directory receives
+``report.md`` (the success-rate table in the layout of the paper's table, rows = methods, columns = the
+seven terrains, then the intervals, the failure causes, the flat-ground success rate apart, and the
+naturalness, diversity and smoothness tables over all terrains, flat included), ``results.json``, the PNG
+figures ``success_rates.png``, ``mmd.png``, ``tsne.png``, ``smoothness.png``, and ``rollouts/<method>.npz``.
 """
 
 from __future__ import annotations
@@ -33,14 +34,16 @@ from tgmp_train.eval.metrics import MethodReport, MetricsConfig, evaluate_rollou
 from tgmp_train.eval.plots import TsnePanel, plot_mmd, plot_smoothness, plot_success_rates, plot_tsne
 from tgmp_train.eval.policies import load_policy
 from tgmp_train.eval.rollouts import MethodRollouts, load_reference
+from tgmp_train.eval.success import OTHER_FAILURES, PAPER_FAILURES
 from tgmp_train.eval.tables import (
     diversity_table,
+    failure_table,
     interval_table,
     mmd_table,
     smoothness_table,
     success_table,
 )
-from tgmp_train.eval.terrains import EVAL_TERRAINS, column_title, in_table_order
+from tgmp_train.eval.terrains import ALL_TERRAINS, column_title, in_success_table, in_table_order
 
 #: Largest difference tolerated between a policy's contract and the environment (s, scale, rad).
 _CONTRACT_TOLERANCE: float = 1e-6
@@ -77,7 +80,8 @@ class ReportConfig:
     which randomisations apply); unknown keys are errors. ``num_envs``, ``env_seed`` and ``domain_rand``
     below override it."""
     num_envs: int = 56
-    """Robots simulated together (spread evenly over the seven evaluation tiles: use a multiple of 7)."""
+    """Robots simulated together (spread evenly over the eight evaluation tiles, the seven terrains of the
+    paper's table and flat ground: use a multiple of 8)."""
     env_seed: int = 0
     """Seed of the environment."""
     domain_rand: bool = False
@@ -132,21 +136,35 @@ def _tsne_panels(
 def _protocol(metrics: MetricsConfig, terrains: Sequence[str], trials: Sequence[int]) -> list[str]:
     """How the numbers of the report were obtained, one line per metric."""
     per_step = "Euclidean norm over the 26 joints" if metrics.smoothness_reduction == "norm" else "|value|"
+    table, other = in_success_table(terrains)
+    other_text = (
+        f"; also {', '.join(column_title(t) for t in other)}, walked forward at the evaluation speed: a "
+        "terrain of the naturalness, diversity and smoothness metrics (the paper computes them over all "
+        "terrains, flat-ground walking included), not a column of the paper's success-rate table, its "
+        "success rate reported apart"
+        if other
+        else ""
+    )
     return [
-        f"Terrains: {', '.join(column_title(t) for t in terrains)} (8 m x 8 m evaluation tiles).",
+        f"Terrains of the success-rate table: {', '.join(column_title(t) for t in table)}{other_text} "
+        "(8 m x 8 m evaluation tiles).",
         f"Trials per terrain: {', '.join(map(str, trials))}. A trial succeeds when the robot crosses the "
-        "tile within the time limit; it fails on a non-foot contact, a joint past its limits, an excessive "
-        "joint acceleration, a fall, or the time-out (the environment's evaluation mode).",
+        "tile within the time limit; it fails on the paper's causes, a non-foot contact, a joint past its "
+        "limits, an excessive joint acceleration or the time-out (the environment's evaluation mode). The "
+        "environment also ends a trial on a fall (base too low or too tilted), which is not a failure "
+        "cause of the paper: falls are counted apart.",
         f"Success-rate intervals: {100 * metrics.confidence:.0f} % Wilson score intervals.",
-        f"Naturalness: MMD between random {metrics.clip_length}-frame joint-position clips of the policy and "
-        f"of the motion data, up to {metrics.num_clips} clips each per terrain; Gaussian RBF kernel, "
-        "bandwidth = median pairwise distance of the motion-data clips (median heuristic), "
-        f"{metrics.mmd_estimator} MMD^2 estimator, MMD = sqrt(max(MMD^2, 0)).",
-        f"Diversity: {metrics.diversity_steps} joint-position frames per terrain (recorded trials, longest "
-        f"first), PCA to {metrics.pca_components} dimensions fitted per method, silhouette score by terrain "
-        f"label (Euclidean); t-SNE of up to {metrics.tsne_points_per_terrain} frames per terrain.",
+        f"Naturalness: for each terrain, MMD between random {metrics.clip_length}-frame joint-position "
+        f"clips of the policy and of that terrain's motion data, up to {metrics.num_clips} clips each; "
+        "Gaussian RBF kernel, bandwidth = median pairwise distance of the terrain's motion-data clips "
+        f"(median heuristic), {metrics.mmd_estimator} MMD^2 estimator, MMD = sqrt(max(MMD^2, 0)); the "
+        "paper's single figure is the mean of the per-terrain MMDs over the terrains with motion data.",
+        f"Diversity: {metrics.diversity_steps} joint-position frames per terrain, all terrains (recorded "
+        f"trials, longest first), PCA to {metrics.pca_components} dimensions fitted per method, silhouette "
+        f"score by terrain label (Euclidean); t-SNE of up to {metrics.tsne_points_per_terrain} frames per "
+        "terrain.",
         f"Smoothness: per policy step the {per_step} of the joint torques and accelerations; mean and "
-        "standard deviation over all recorded steps.",
+        "standard deviation over all recorded steps of all terrains.",
     ]
 
 
@@ -176,10 +194,12 @@ def write_report(
         raise EvalInputError("no method to report")
     output_dir.mkdir(parents=True, exist_ok=True)
     terrains = in_table_order(list(dict.fromkeys(t for r in reports for t in r.success)))
+    table, other = in_success_table(terrains)
     figures: dict[str, Path] = {}
-    figures["success"] = plot_success_rates(
-        {r.name: r.success for r in reports}, terrains, output_dir / FIGURES["success"]
-    )
+    if table:
+        figures["success"] = plot_success_rates(
+            {r.name: r.success for r in reports}, table, output_dir / FIGURES["success"]
+        )
     if all(r.mmd for r in reports):
         figures["mmd"] = plot_mmd({r.name: r.mmd for r in reports}, terrains, output_dir / FIGURES["mmd"])
     panels = _tsne_panels(reports, motion, metrics)
@@ -198,9 +218,24 @@ def write_report(
         "## Protocol",
         "\n".join(f"- {line}" for line in [*_protocol(metrics, terrains, trials), *notes]),
         "## Success rate (%)",
-        success_table(reports, terrains),
+        success_table(reports, table) if table else "No terrain of the paper's table evaluated.",
         f"### With {confidence:.0f} % Wilson intervals (successes / trials)",
-        interval_table(reports, terrains),
+        interval_table(reports, table),
+        "### Failed trials by cause",
+        failure_table(reports, table),
+    ]
+    if other:
+        sections += [
+            "## Success rate outside the paper's table: "
+            + ", ".join(column_title(t) for t in other)
+            + f" (%, {confidence:.0f} % Wilson intervals; not in the paper)",
+            "Walked forward across their tiles at the evaluation speed like the table's terrains, these "
+            "trials exist for the naturalness, diversity and smoothness metrics; the paper reports no "
+            "success rate for them.",
+            interval_table(reports, other),
+            failure_table(reports, other),
+        ]
+    sections += [
         "## Naturalness: MMD to the motion data (lower is closer)",
         mmd_table(reports, terrains) if any(r.mmd for r in reports) else "No motion data given: skipped.",
         "## Diversity: silhouette score by terrain (PCA features)",
@@ -218,6 +253,9 @@ def write_report(
             {
                 "metrics": asdict(metrics),
                 "notes": list(notes),
+                "success_table_terrains": table,
+                "other_terrains": other,
+                "failure_causes": {"paper": list(PAPER_FAILURES), "not_in_paper": list(OTHER_FAILURES)},
                 "methods": [r.to_dict() for r in reports],
                 "motion_data_silhouette": None if motion is None else motion.silhouette,
             },
@@ -343,7 +381,7 @@ def run_report(cfg: ReportConfig) -> ReportFiles:
             from tgmp_train.eval.trials import run_trials
 
             record = min(cfg.record_trials, cfg.trials)
-            terrains = run_trials(env, policy, cfg.trials, record, EVAL_TERRAINS, cfg.progress, name)
+            terrains = run_trials(env, policy, cfg.trials, record, ALL_TERRAINS, cfg.progress, name)
             method = MethodRollouts(name, terrains)
             rollouts_dir.mkdir(parents=True, exist_ok=True)
             method.save(rollouts_dir / f"{_file_name(name)}.npz")

@@ -3,10 +3,12 @@
 Protocol (paper, "Success Rate Configurations"): a trial succeeds when the robot traverses the whole
 evaluation tile within the time limit. It fails when a body part other than the feet touches the terrain, a
 joint passes its position limits, a joint acceleration exceeds the allowed bound, or the time limit runs out
-first. The physics, the per-step checks and the outcome of every trial belong to the environment's
-evaluation mode (``tgmp_train.envs.terminations.Outcome``); this module turns the per-trial outcomes of a
-terrain, as lower-case outcome names (``"success"``, ``"non_foot_contact"``, ``"timeout"``, ...), into a
-rate with a confidence interval. Names rather than codes keep the metrics and the rollout files
+first (:data:`PAPER_FAILURES`). The environment also ends a trial on a fall (base too low or too tilted),
+which is not a failure cause of the paper: it is kept apart (:data:`OTHER_FAILURES`). The physics, the
+per-step checks and the outcome of every trial belong to the environment's evaluation mode
+(``tgmp_train.envs.terminations.Outcome``); this module turns the per-trial outcomes of a terrain, as
+lower-case outcome names (``"success"``, ``"non_foot_contact"``, ``"timeout"``, ...), into a rate with a
+confidence interval. Names rather than codes keep the metrics and the rollout files
 independent of the environment's enum.
 
 The interval is the Wilson score interval
@@ -32,6 +34,17 @@ from tgmp_train.eval.errors import EvalInputError
 SUCCESS: str = "success"
 #: Outcome name of a trial that has not ended; never a valid final outcome.
 RUNNING: str = "running"
+#: The paper's failure causes, in its order: outcome name -> header.
+PAPER_FAILURES: Mapping[str, str] = MappingProxyType(
+    {
+        "non_foot_contact": "Non-foot contact",
+        "joint_limit": "Joint limit",
+        "joint_acc": "Joint acceleration",
+        "timeout": "Time-out",
+    }
+)
+#: Failure causes of the environment that the paper does not have: outcome name -> header.
+OTHER_FAILURES: Mapping[str, str] = MappingProxyType({"fall": "Fall (base too low or too tilted)"})
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = 0.95) -> tuple[float, float]:

@@ -2,7 +2,8 @@
 
 :func:`success_table` has the layout of the paper's success-rate table (rows = methods, columns = Gap,
 Beam, Stage, Stair Ascent, Stair Descent, Slope Ascent, Slope Descent; percent with two decimals; the best
-rate of each column in bold); the others add the intervals, naturalness, diversity and smoothness.
+rate of each column in bold); the others add the intervals, the failure causes (the paper's, and apart
+those it does not have), naturalness, diversity and smoothness.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from collections.abc import Sequence
 
 from tgmp_train.eval.diversity import DiversityResult
 from tgmp_train.eval.metrics import MethodReport
+from tgmp_train.eval.success import OTHER_FAILURES, PAPER_FAILURES
 from tgmp_train.eval.terrains import column_title
 
 
@@ -52,7 +54,7 @@ def success_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> s
 
 
 def interval_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> str:
-    """Success rates with their Wilson intervals and trial counts, and the failure causes.
+    """Success rates with their Wilson intervals and trial counts.
 
     Args:
         reports: One report per method.
@@ -73,14 +75,40 @@ def interval_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> 
                 f"({s.successes}/{s.trials})"
             )
         rows.append([r.name, *cells])
-    table = _table(["Method", *[column_title(t) for t in terrains]], rows)
-    causes = sorted({c for r in reports for s in r.success.values() for c in s.failures})
-    failure_rows = [
-        [r.name, *[str(sum(s.failures.get(c, 0) for s in r.success.values())) for c in causes]]
-        for r in reports
-    ]
+    return _table(["Method", *[column_title(t) for t in terrains]], rows)
+
+
+def failure_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> str:
+    """Failed trials by cause, summed over the given terrains: the paper's causes, then apart the others.
+
+    The paper's four causes (non-foot contact, joint limit, joint acceleration, time-out) always have a
+    column; the environment's fall and any other cause outside the paper are listed in a second table,
+    marked as not in the paper.
+
+    Args:
+        reports: One report per method.
+        terrains: Terrain kinds whose trials are counted.
+
+    Returns:
+        Markdown.
+    """
+
+    def total(r: MethodReport, cause: str) -> int:
+        return sum(r.success[t].failures.get(cause, 0) for t in terrains if t in r.success)
+
+    def counts(causes: Sequence[str]) -> list[list[str]]:
+        return [[r.name, *[str(total(r, c)) for c in causes]] for r in reports]
+
+    seen = {c for r in reports for t in terrains if t in r.success for c in r.success[t].failures}
+    others = [*OTHER_FAILURES, *sorted(seen - set(PAPER_FAILURES) - set(OTHER_FAILURES))]
+    paper = _table(["Method", *PAPER_FAILURES.values()], counts(list(PAPER_FAILURES)))
+    apart = _table(["Method", *[OTHER_FAILURES.get(c, c) for c in others]], counts(others))
     return (
-        table + "\n\nFailed trials by cause (all terrains):\n\n" + _table(["Method", *causes], failure_rows)
+        "The paper's failure causes:\n\n"
+        + paper
+        + "\n\nNot failure causes of the paper (this environment's additional terminations, counted apart; "
+        "a trial ends at its first failure, so a fall ends it before any later cause of the paper):\n\n"
+        + apart
     )
 
 
