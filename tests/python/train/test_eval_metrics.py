@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from scipy.interpolate import interp1d
-from scipy.spatial.distance import pdist
+from scipy.spatial.distance import cdist, pdist
 from scipy.stats import binomtest
 from sklearn.decomposition import PCA
 from sklearn.metrics import silhouette_samples as sk_silhouette_samples
@@ -20,6 +20,7 @@ from tgmp_train.eval.diversity import (
     terrain_diversity,
 )
 from tgmp_train.eval.errors import EvalInputError
+from tgmp_train.eval.metrics import MetricsConfig, evaluate_rollouts
 from tgmp_train.eval.naturalness import (
     clip_mmd,
     median_heuristic,
@@ -35,7 +36,14 @@ from tgmp_train.eval.rollouts import (
     save_reference,
 )
 from tgmp_train.eval.smoothness import smoothness, step_magnitudes
-from tgmp_train.eval.success import RUNNING, SUCCESS, success_rate, wilson_interval
+from tgmp_train.eval.success import (
+    OTHER_FAILURES,
+    PAPER_FAILURES,
+    RUNNING,
+    SUCCESS,
+    success_rate,
+    wilson_interval,
+)
 from tgmp_train.eval.terrains import EVAL_TERRAINS, in_table_order
 
 
@@ -229,6 +237,59 @@ def test_clip_mmd_is_small_for_the_same_process_and_large_for_another() -> None:
     assert same.mmd == pytest.approx(math.sqrt(max(same.mmd2, 0.0)))
 
 
+def direct_clip_mmd(policy: list[np.ndarray], reference: list[np.ndarray]) -> float:
+    """The paper's naturalness number for one terrain, computed directly: every trajectory is one 10-frame
+    clip, RBF kernel with the median pairwise reference distance, biased MMD^2, MMD = its root."""
+    x = np.stack([t.reshape(-1) for t in policy])
+    y = np.stack([t.reshape(-1) for t in reference])
+    sigma = float(np.median(pdist(y)))
+
+    def k(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.exp(-(cdist(a, b) ** 2) / (2 * sigma**2))
+
+    return math.sqrt(max(k(x, x).mean() + k(y, y).mean() - 2 * k(x, y).mean(), 0.0))
+
+
+def test_evaluate_rollouts_mmd_per_terrain_against_that_terrains_motion_data_and_the_mean() -> None:
+    """Policy trials and motion data of exactly 10 frames, so every clip of the default length is drawn
+    and the MMD of each terrain can be computed directly; the headline number is their mean."""
+    rng = np.random.default_rng(21)
+    kinds = ("gap", "stairs_up", "flat")
+    policy = {k: [rng.normal(0.2 * i, 0.3, size=(10, 26)) for _ in range(4)] for i, k in enumerate(kinds)}
+    reference = {
+        k: [rng.normal(0.25 * i, 0.3, size=(10, 26)) for _ in range(5)] + [np.zeros((9, 26))]  # 9: no clip
+        for i, k in enumerate(kinds)
+    }
+    rollouts = MethodRollouts(
+        "Ours",
+        {
+            k: TerrainRollouts(
+                0.02,
+                np.array(["success"] * 4),
+                np.full(4, 10),
+                np.stack(policy[k]),
+                np.zeros((4, 10, 26)),
+                np.zeros((4, 10, 26)),
+            )
+            for k in kinds
+        },
+    )
+    metrics = MetricsConfig()
+    assert metrics.clip_length == 10 and metrics.num_clips >= 5
+    report = evaluate_rollouts(rollouts, reference, metrics)
+    assert list(report.mmd) == in_table_order(list(kinds))
+    expected = {k: direct_clip_mmd(policy[k], reference[k][:5]) for k in kinds}
+    for k in kinds:
+        result = report.mmd[k]
+        assert (result.num_policy_clips, result.num_reference_clips) == (4, 5)
+        assert result.bandwidth == pytest.approx(np.median(pdist(np.stack(reference[k][:5]).reshape(5, -1))))
+        assert result.mmd == pytest.approx(expected[k], rel=1e-9)
+    # Another terrain's motion data would give another number: the pairing is by terrain.
+    assert abs(direct_clip_mmd(policy["gap"], reference["flat"][:5]) - expected["gap"]) > 0.05
+    assert report.mean_mmd == pytest.approx(np.mean(list(expected.values())), rel=1e-9)
+    assert report.to_dict()["mean_mmd"] == report.mean_mmd
+
+
 def test_resample_matches_scipy_linear_interpolation() -> None:
     t = np.arange(101) * 0.01
     trajectory = np.stack([np.sin(3 * t), np.cos(5 * t)], axis=1)
@@ -305,6 +366,16 @@ def test_protocol_from_the_environment_to_the_rate() -> None:
     rate = success_rate(final.astype(str))
     assert (rate.successes, rate.trials) == (1, 5)
     assert dict(rate.failures) == {"joint_acc": 1, "joint_limit": 1, "non_foot_contact": 1, "timeout": 1}
+
+
+def test_failure_causes_split_the_environments_outcomes_into_the_papers_and_fall() -> None:
+    """Every failure outcome of the environment is either one of the paper's four causes or, apart, fall."""
+    _, _, outcome_enum, _ = environment_modules()
+    names = [o.name.lower() for o in outcome_enum]
+    failures = [n for n in names if n not in (SUCCESS, RUNNING)]
+    assert list(PAPER_FAILURES) == ["non_foot_contact", "joint_limit", "joint_acc", "timeout"]
+    assert list(OTHER_FAILURES) == ["fall"]
+    assert sorted(failures) == sorted([*PAPER_FAILURES, *OTHER_FAILURES])
 
 
 def test_evaluation_terrains_are_the_papers() -> None:

@@ -337,6 +337,22 @@ def test_report_from_metrics_without_motion_data(tmp_path: Path) -> None:
     assert "No motion data given: skipped." in files.markdown.read_text()
 
 
+def test_mmd_mean_over_fewer_terrains_says_so(tmp_path: Path) -> None:
+    """Motion data without flat ground: no flat MMD; the mean covers the other seven, as the table says."""
+    env = ScriptedEvalEnv(num_envs=8, bias=0)
+    terrains = run_trials(env, LinearPolicy(5), 3, 3, progress=False)
+    reference = constructed_reference(np.random.default_rng(1))
+    del reference["flat"]
+    metrics = MetricsConfig(num_clips=50, tsne_points_per_terrain=10)
+    report = evaluate_rollouts(MethodRollouts("Ours", terrains), reference, metrics)
+    assert list(report.mmd) == list(EVAL_TERRAINS)
+    assert report.mean_mmd == pytest.approx(np.mean([report.mmd[k].mmd for k in EVAL_TERRAINS]))
+    files = write_report([report], tmp_path, metrics)
+    (row,) = table_rows(files.markdown.read_text(), "## Naturalness")[2:]
+    assert row[-2] == "n/a"  # the flat column
+    assert row[-1] == f"{report.mean_mmd:.4f} (7 of 8 terrains)"
+
+
 def test_report_command_through_the_real_environment(tmp_path: Path) -> None:
     """A tiny random-weights exported policy through the MuJoCo environment's evaluation mode, by the CLI."""
     try:

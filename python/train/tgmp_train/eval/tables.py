@@ -113,7 +113,10 @@ def failure_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> s
 
 
 def mmd_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> str:
-    """MMD per terrain and its mean, per method (lower is closer to the motion data).
+    """MMD per terrain and its mean over terrains, per method (lower is closer to the motion data).
+
+    The mean is the paper's single naturalness figure; one taken over fewer terrains than the columns (no
+    motion data or no 10-frame trial on some) says over how many.
 
     Args:
         reports: One report per method.
@@ -122,12 +125,17 @@ def mmd_table(reports: Sequence[MethodReport], terrains: Sequence[str]) -> str:
     Returns:
         Markdown.
     """
+
+    def mean(r: MethodReport) -> str:
+        if r.mean_mmd is None:
+            return "n/a"
+        covered = sum(t in r.mmd for t in terrains)
+        return f"{r.mean_mmd:.4f}" + (
+            "" if covered == len(terrains) else f" ({covered} of {len(terrains)} terrains)"
+        )
+
     rows = [
-        [
-            r.name,
-            *[f"{r.mmd[t].mmd:.4f}" if t in r.mmd else "n/a" for t in terrains],
-            "n/a" if r.mean_mmd is None else f"{r.mean_mmd:.4f}",
-        ]
+        [r.name, *[f"{r.mmd[t].mmd:.4f}" if t in r.mmd else "n/a" for t in terrains], mean(r)]
         for r in reports
     ]
     return _table(["Method", *[column_title(t) for t in terrains], "Mean"], rows)
