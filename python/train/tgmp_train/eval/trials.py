@@ -3,10 +3,10 @@
 The environment is seen through :class:`EvaluationEnv`: N robots, each on a fixed evaluation terrain,
 each starting a new trial whenever its previous one ends, with the outcome name of a trial reported on
 the step it ends. :class:`KuavoEvaluationEnv` adapts the MuJoCo ``KuavoEnv`` (built with
-``evaluation=True``: one row of the seven evaluation tiles) to it. :func:`run_trials` steps all robots
-together until every terrain has the requested number of trials, counts each robot's trials for its
-terrain in start order, keeps the first ``record_trials`` trials per terrain step by step (joint
-positions, torques, accelerations) and the outcome of every trial.
+``evaluation=True``: one row of the evaluation tiles, the paper's seven and flat ground) to it.
+:func:`run_trials` steps all robots together until every terrain has the requested number of trials,
+counts each robot's trials for its terrain in start order, keeps the first ``record_trials`` trials per
+terrain step by step (joint positions, torques, accelerations) and the outcome of every trial.
 
 Steps are recorded from the state at the end of each step, before any reset: the environment reports
 the last state of a trial on the step that ends it (``KuavoEnv``'s ``info["final_joint_*"]``), so a
