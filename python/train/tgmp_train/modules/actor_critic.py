@@ -19,7 +19,7 @@ The deployed policy is :meth:`ActorCritic.act_inference` (the mean), the functio
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import torch
 from torch import nn
@@ -138,6 +138,50 @@ class ActorCritic(nn.Module):
         self.critic = mlp(proprio_dim + scan_dim + privileged_dim, critic_hidden_dims, 1)
         self.log_std = nn.Parameter(torch.full((num_actions,), math.log(init_noise_std)))
         self.privileged_normalizer = EmpiricalNormalization(privileged_dim)
+
+    @torch.no_grad()
+    def warm_start(self, weights: Mapping[str, torch.Tensor]) -> list[str]:
+        """Starts from another actor-critic's weights (a warm start, not a resume).
+
+        The actor must have the same hidden layers. A deployable actor warms a privileged one: its
+        first layer's columns are copied and the privileged inputs' columns start at zero, so the
+        warmed actor acts exactly as the source at first. The critic, the action noise and the
+        privileged normaliser are copied when their shapes match and start fresh otherwise.
+
+        Args:
+            weights: An ``ActorCritic.state_dict()`` (a checkpoint's ``actor_critic``).
+
+        Returns:
+            The names of the parameters that were not copied (started fresh).
+
+        Raises:
+            ValueError: The source actor's layers differ from this one's (names the first mismatch),
+                or the source actor sees inputs this one does not.
+        """
+        own = self.state_dict()
+        first = "actor.net.0.weight"
+        fresh = []
+        for name, value in own.items():
+            source = weights.get(name)
+            if not name.startswith("actor."):
+                if source is not None and source.shape == value.shape:
+                    value.copy_(source)
+                else:
+                    fresh.append(name)
+                continue
+            if source is None:
+                raise ValueError(f"warm start: the source has no actor parameter {name!r}")
+            if name == first and source.shape[1] < value.shape[1] and source.shape[0] == value.shape[0]:
+                value.zero_()
+                value[:, : source.shape[1]] = source
+            elif source.shape != value.shape:
+                raise ValueError(
+                    f"warm start: actor parameter {name!r} has shape {tuple(source.shape)} in the source "
+                    f"and {tuple(value.shape)} here (the actors' layers must match)"
+                )
+            else:
+                value.copy_(source)
+        return fresh
 
     @torch.no_grad()
     def update_normalization(self, privileged: torch.Tensor) -> None:

@@ -161,6 +161,11 @@ class RunnerConfig:
     """Checkpoint to resume from, or a run directory to resume from its newest checkpoint
     (networks, normalisers, optimisers, discriminator, learning rate, iteration, environment
     curriculum and random streams, env steps and wall time)."""
+    init_from: Path | None = None
+    """A checkpoint (or run directory: its newest) whose networks this run starts from: a warm start,
+    not a resume (iteration, optimisers, discriminator and environment start fresh; see
+    ``ActorCritic.warm_start``: a deployable policy warms a privileged expert). Ignored when the
+    run resumes."""
     progress: bool = True
     """Show a tqdm progress bar."""
     torch_threads: int = 0
@@ -347,6 +352,8 @@ class OnPolicyRunner:
                     raise FileNotFoundError(f"--resume {resume}: the directory holds no model_<iteration>.pt")
                 resume = found
             self.load(resume)
+        elif runner.init_from is not None:
+            self.warm_start(runner.init_from)
 
     def _to_device(self, obs: Observations) -> Observations:
         return Observations(
@@ -555,6 +562,25 @@ class OnPolicyRunner:
         )
         for _, old in found[:-keep]:
             old.unlink()
+
+    def warm_start(self, path: Path) -> None:
+        """Starts the networks from another run's checkpoint (``RunnerConfig.init_from``).
+
+        Args:
+            path: A checkpoint, or a run directory (its newest checkpoint).
+
+        Raises:
+            FileNotFoundError: No such checkpoint, or a directory without one.
+            ValueError: The checkpoint's actor does not fit this runner's (names the parameter).
+        """
+        if path.is_dir():
+            found = latest_checkpoint(path)
+            if found is None:
+                raise FileNotFoundError(f"--init-from {path}: the directory holds no model_<iteration>.pt")
+            path = found
+        state = load_checkpoint(path, self.device)
+        fresh = self.actor_critic.warm_start(state["actor_critic"])
+        logger.info("warm start from %s (started fresh: %s)", path, ", ".join(fresh) or "nothing")
 
     def load(self, path: Path) -> None:
         """Restores a checkpoint written by :meth:`save` (networks, optimisers, iteration, steps,
