@@ -13,6 +13,7 @@
     tgmp-train sim2sim --policy policy.onnx
     tgmp-train render --out clip.mp4
     tgmp-train curves --run-dirs runs/a runs/b --labels A B
+    tgmp-train pipeline --config small     # every stage above in order, resumable (tgmp_train/pipelines)
 
 Each subcommand parses its configuration dataclass with tyro and calls one function. The training
 subcommands also take ``--recipe NAME_OR_TOML``: a TOML file of config fields (or the name of one
@@ -28,7 +29,7 @@ from typing import Annotated, Any
 import tomllib
 import tyro
 
-from tgmp_train import sim2sim
+from tgmp_train import pipeline, sim2sim
 from tgmp_train.configs import CollectConfig, ExportConfig, TrainExpertConfig, TrainPolicyConfig
 from tgmp_train.data import collect as motion_collect
 from tgmp_train.data import retarget
@@ -59,6 +60,7 @@ Command = (
     | Annotated[sim2sim.Sim2SimConfig, tyro.conf.subcommand("sim2sim")]
     | Annotated[render.RenderArgs, tyro.conf.subcommand("render")]
     | Annotated[curves.CurvesConfig, tyro.conf.subcommand("curves")]
+    | Annotated[pipeline.PipelineArgs, tyro.conf.subcommand("pipeline")]
 )
 
 #: The subcommands that are a module's own command, by config class: the handler runs it.
@@ -70,6 +72,7 @@ TOOL_COMMANDS: dict[type, Any] = {
     sim2sim.Sim2SimConfig: sim2sim.execute,
     render.RenderArgs: render.execute,
     curves.CurvesConfig: curves.execute,
+    pipeline.PipelineArgs: pipeline.execute,
 }
 
 
