@@ -111,6 +111,28 @@ def test_gradient_penalty_matches_finite_differences() -> None:
     assert penalty.item() == pytest.approx(expected.item(), rel=1e-6)
 
 
+def test_one_shared_terrain_embedding_gives_the_gradients_of_two_separate_ones() -> None:
+    torch.manual_seed(4)
+    disc = Discriminator(STATE, conditioned=True, **SMALL).double()
+    disc.normalizer.update(torch.randn(50, STATE, dtype=torch.float64))
+    s, s_next, e, e_next = (torch.randn(6, STATE, dtype=torch.float64) for _ in range(4))
+    scan = 0.2 * torch.randn(6, SCAN, dtype=torch.float64)
+
+    def gradients(shared: bool) -> dict[str, torch.Tensor]:
+        disc.zero_grad(set_to_none=True)
+        embedding = disc.embed(scan) if shared else None
+        penalty, expert_scores = gradient_penalty(disc, e, e_next, scan, embedding)
+        policy_scores = disc.score(disc.features(s, s_next, scan, embedding))
+        (lsgan_loss(expert_scores, policy_scores) + 5.0 * penalty).backward()
+        return {name: p.grad.clone() for name, p in disc.named_parameters()}
+
+    shared, separate = gradients(True), gradients(False)
+    assert shared.keys() == separate.keys()
+    for name, grad in shared.items():
+        torch.testing.assert_close(grad, separate[name], rtol=1e-10, atol=1e-12)
+    assert any(name.startswith("terrain_encoder") and grad.abs().sum() > 0 for name, grad in shared.items())
+
+
 def test_objective_terms() -> None:
     e, p = torch.tensor([1.0, 0.0, 3.0]), torch.tensor([-1.0, 1.0])
     assert lsgan_loss(e, p).item() == pytest.approx((0 + 1 + 4) / 3 + (0 + 4) / 2)

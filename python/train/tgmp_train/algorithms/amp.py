@@ -61,7 +61,11 @@ def lsgan_loss(expert_scores: torch.Tensor, policy_scores: torch.Tensor) -> torc
 
 
 def gradient_penalty(
-    disc: Discriminator, state: torch.Tensor, next_state: torch.Tensor, height_scan: torch.Tensor
+    disc: Discriminator,
+    state: torch.Tensor,
+    next_state: torch.Tensor,
+    height_scan: torch.Tensor,
+    embedding: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean squared norm of the score's gradient with respect to ``phi`` on (expert) transitions.
 
@@ -73,12 +77,13 @@ def gradient_penalty(
         state: ``s_k``, shape (B, S).
         next_state: ``s_k+1``, shape (B, S).
         height_scan: ``h_t``, shape (B, 63).
+        embedding: ``disc.embed(height_scan)`` when already computed (see `Discriminator.features`).
 
     Returns:
         ``E[||grad_phi D||^2]`` (a scalar, differentiable for the optimiser) and the scores D on
         these transitions, shape (B,).
     """
-    phi = disc.features(state, next_state, height_scan)
+    phi = disc.features(state, next_state, height_scan, embedding)
     if not phi.requires_grad:
         phi.requires_grad_(True)
     scores = disc.score(phi)
@@ -245,8 +250,9 @@ class AMP:
     ) -> dict[str, float]:
         """One discriminator step on a batch of policy transitions and as many expert ones.
 
-        The expert transitions are drawn for the same height maps. The state normaliser then takes
-        in both batches.
+        The expert transitions are drawn for the same height maps, so both batches share one terrain
+        embedding (one CNN pass and one backward through it). The state normaliser then takes in
+        both batches.
 
         Args:
             state: Policy ``s_t``, shape (B, 64).
@@ -263,8 +269,11 @@ class AMP:
         expert_state, expert_next = self.expert_source.sample(height_scan)
         check_finite("expert state s_k from the expert source", expert_state)
         check_finite("expert state s_k+1 from the expert source", expert_next)
-        penalty, expert_scores = gradient_penalty(self.disc, expert_state, expert_next, height_scan)
-        policy_scores = self.disc(state, next_state, height_scan)
+        embedding = self.disc.embed(height_scan)
+        penalty, expert_scores = gradient_penalty(
+            self.disc, expert_state, expert_next, height_scan, embedding
+        )
+        policy_scores = self.disc.score(self.disc.features(state, next_state, height_scan, embedding))
         adversarial = lsgan_loss(expert_scores, policy_scores)
         loss = adversarial + 0.5 * self.config.grad_penalty_weight * penalty
         check_finite("discriminator loss (least squares)", adversarial)

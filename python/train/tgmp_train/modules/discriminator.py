@@ -153,8 +153,23 @@ class Discriminator(nn.Module):
         """Size of the joined input ``phi`` (2 S, plus E when conditioned)."""
         return self.trunk[0].in_features
 
+    def embed(self, height_scan: torch.Tensor) -> torch.Tensor | None:
+        """The terrain embedding ``h_emb`` of the conditioned variant (None for the standard one).
+
+        Args:
+            height_scan: ``h_t``, shape (B, 63).
+
+        Returns:
+            Embeddings, shape (B, E), or None.
+        """
+        return None if self.terrain_encoder is None else self.terrain_encoder(height_scan)
+
     def features(
-        self, state: torch.Tensor, next_state: torch.Tensor, height_scan: torch.Tensor
+        self,
+        state: torch.Tensor,
+        next_state: torch.Tensor,
+        height_scan: torch.Tensor,
+        embedding: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Builds the discriminator input ``phi = [norm(s_k), norm(s_{k+1}), h_emb]``.
 
@@ -162,13 +177,15 @@ class Discriminator(nn.Module):
             state: ``s_k``, shape (B, S).
             next_state: ``s_{k+1}``, shape (B, S).
             height_scan: The condition ``h_t``, shape (B, 63); ignored by the standard variant.
+            embedding: ``embed(height_scan)`` when already computed (transitions scored on the
+                same maps share one embedding and its gradient); computed here when None.
 
         Returns:
             ``phi``, shape (B, feature_dim).
         """
         parts = [self.normalizer(state), self.normalizer(next_state)]
         if self.terrain_encoder is not None:
-            parts.append(self.terrain_encoder(height_scan))
+            parts.append(self.embed(height_scan) if embedding is None else embedding)
         return torch.cat(parts, dim=-1)
 
     def score(self, phi: torch.Tensor) -> torch.Tensor:
