@@ -18,7 +18,13 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
-from tgmp_train.data.errors import EmptyMotionError, FrameRateError, MotionFormatError, NonFiniteFrameError
+from tgmp_train.data.errors import (
+    EmptyMotionError,
+    FrameRateError,
+    MotionFormatError,
+    NonFiniteFrameError,
+    read_text,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -136,7 +142,7 @@ def load_bvh(path: str | Path, *, scale: float = 1.0, up_axis: Literal["y", "z"]
     path = Path(path)
     if not np.isfinite(scale) or scale <= 0:
         raise ValueError(f"scale must be finite and positive, got {scale}")
-    text = path.read_text()
+    text = read_text(path)
     if not text.strip():
         raise EmptyMotionError(f"{path} is empty")
     head, sep, motion_text = text.partition("MOTION")
@@ -181,7 +187,12 @@ def load_bvh(path: str | Path, *, scale: float = 1.0, up_axis: Literal["y", "z"]
                 stack.pop()
                 i += 1
             elif token == "OFFSET":
-                offsets[stack[-1]] = [float(v) for v in tokens[i + 1 : i + 4]]
+                offset = [float(v) for v in tokens[i + 1 : i + 4]]
+                if len(offset) != 3 or not all(np.isfinite(offset)):
+                    raise _parse_error(
+                        path, f"OFFSET of {names[stack[-1]]} is not 3 finite numbers: {offset}"
+                    )
+                offsets[stack[-1]] = offset
                 i += 4
             elif token == "CHANNELS":
                 count = int(tokens[i + 1])

@@ -1,6 +1,9 @@
-"""The motion-data exception hierarchy: one ``MotionError`` base, one subclass per kind of bad input."""
+"""The motion-data exception hierarchy: one ``MotionError`` base, one subclass per kind of bad input,
+and the text reader every text format shares (so bytes that are not text are a `MotionFormatError`)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 
 class MotionError(Exception):
@@ -33,3 +36,16 @@ class UnsafePickleError(MotionError):
 
 class DatasetError(MotionError):
     """A state-terrain dataset file is malformed or inconsistent with its schema."""
+
+
+def read_text(path: Path) -> str:
+    """Reads a text motion file (BVH, Leju CSV).
+
+    Raises:
+        FileNotFoundError: No such file.
+        MotionFormatError: The bytes are not UTF-8 text (names the file and the first bad byte).
+    """
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise MotionFormatError(f"{path}: not UTF-8 text (byte {err.start}: {err.reason})") from err

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import io
 import pickle
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -66,8 +67,14 @@ _ALLOWED_GLOBALS: frozenset[tuple[str, str]] = frozenset(
 _ALLOWED_DTYPE_CLASSES = "numpy.dtypes"
 
 
-class _RestrictedUnpickler(pickle.Unpickler):
-    """Unpickler that resolves only the globals a numpy motion dict needs."""
+class _RestrictedUnpickler(pickle._Unpickler):
+    """Unpickler that resolves only the globals a numpy motion dict needs.
+
+    It is the pure-Python unpickler: on hostile bytes the C one can fail inside the interpreter
+    (``SystemError``) or allocate what a corrupt length field asks for; this one reads only the
+    bytes that are there and fails with the ordinary exceptions `safe_unpickle` turns into a
+    `MotionFormatError` (numpy's C ``__setstate__`` can still answer a corrupt array or dtype
+    state with ``SystemError``, which is caught too)."""
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in _ALLOWED_GLOBALS or (
@@ -96,8 +103,24 @@ def safe_unpickle(data: bytes) -> Any:
         return _RestrictedUnpickler(io.BytesIO(data)).load()
     except UnsafePickleError:
         raise
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, IndexError, TypeError) as err:
+    except (
+        pickle.UnpicklingError,
+        EOFError,
+        AttributeError,
+        ImportError,
+        IndexError,
+        KeyError,
+        TypeError,
+        ValueError,
+        OverflowError,
+        struct.error,
+        SystemError,
+    ) as err:
         raise MotionFormatError(f"not a valid pickle: {err}") from err
+    except MemoryError as err:
+        raise MotionFormatError(
+            f"not a valid pickle: it declares an object of more memory than there is ({len(data)}-byte file)"
+        ) from err
 
 
 def load_gmr_pickle(path: str | Path) -> Motion:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tgmp_train.data.errors import EmptyMotionError, MotionFormatError, WrongRobotError
+from tgmp_train.data.errors import EmptyMotionError, MotionFormatError, WrongRobotError, read_text
 from tgmp_train.data.motion import Motion
 from tgmp_train.data.robot import NUM_JOINTS
 
@@ -42,7 +42,7 @@ def load_leju_csv(path: str | Path, fps: float = LEJU_FPS) -> Motion:
         NonFiniteFrameError: A frame holds NaN or inf.
     """
     path = Path(path)
-    text = path.read_text()
+    text = read_text(path)
     rows = [line for line in text.splitlines() if line.strip()]
     if not rows:
         raise EmptyMotionError(f"{path} is empty")

@@ -112,9 +112,13 @@ class Motion:
                 raise NonFiniteFrameError(
                     f"{name} is not finite in {rows.size} frames (first: frame {rows[0]})"
                 )
-        norms = np.linalg.norm(self.root_quat, axis=1)
-        if np.any(norms < 1e-6):
-            raise NonFiniteFrameError(f"root_quat has a zero quaternion at frame {int(np.argmin(norms))}")
+        with np.errstate(over="ignore"):
+            norms = np.linalg.norm(self.root_quat, axis=1)
+        bad = ~np.isfinite(norms) | (norms < 1e-6)
+        if bad.any():
+            raise NonFiniteFrameError(
+                f"root_quat is zero or too large to normalise at frame {int(np.flatnonzero(bad)[0])}"
+            )
         object.__setattr__(self, "root_quat", self.root_quat / norms[:, None])
 
     @property
