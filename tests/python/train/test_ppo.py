@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tgmp_train.algorithms.amp import AMPConfig
 from tgmp_train.algorithms.checks import NonFiniteError, check_finite
 from tgmp_train.algorithms.ppo import PPO, PPOConfig, gaussian_kl
 from tgmp_train.modules.actor_critic import ActorCritic
@@ -160,6 +161,64 @@ def test_ppo_improves_a_constructed_bandit() -> None:
     # The deterministic policy's error falls to well under half of its initial value.
     assert -scores[-1] < 0.5 * -scores[0], scores
     assert stats["policy/kl"] >= 0.0
+
+
+class _RecordingAMP:
+    """Stands in for `AMP`: records the transitions of every discriminator step."""
+
+    def __init__(self, step_batch: int) -> None:
+        self.config = AMPConfig(step_batch=step_batch)
+        self.calls: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+
+    def update(self, state: torch.Tensor, next_state: torch.Tensor, scan: torch.Tensor) -> dict[str, float]:
+        self.calls.append((state.clone(), next_state.clone(), scan.clone()))
+        return {"loss": 0.0}
+
+
+@pytest.mark.parametrize(("step_batch", "rows"), [(0, 32), (8, 8), (100, 32)])
+def test_each_discriminator_step_takes_step_batch_transitions_of_its_mini_batch(
+    step_batch: int, rows: int
+) -> None:
+    ac = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,))
+    storage = RolloutStorage(4, 16, PROPRIO_DIM, SCAN_DIM, 2, 64, NUM_ACTIONS)
+    gen = torch.Generator().manual_seed(0)
+    for step in range(4):
+        ids = (16 * step + torch.arange(16, dtype=torch.float32))[:, None]
+        with torch.no_grad():
+            proprio, scan, priv = (
+                torch.randn(16, PROPRIO_DIM, generator=gen),
+                ids.expand(16, SCAN_DIM),
+                torch.zeros(16, 2),
+            )
+            dist = ac.distribution(proprio, scan, priv)
+            actions = dist.sample()
+            storage.add(
+                proprio=proprio,
+                height_scan=scan,
+                privileged=priv,
+                expert_state=ids.expand(16, 64),
+                next_expert_state=1000.0 + ids.expand(16, 64),
+                actions=actions,
+                mean=dist.mean,
+                std=dist.stddev,
+                log_probs=dist.log_prob(actions).sum(-1),
+                values=ac.evaluate(proprio, scan, priv),
+                rewards=torch.zeros(16),
+                dones=torch.zeros(16, dtype=torch.bool),
+            )
+    storage.compute_returns(torch.zeros(16), 0.99, 0.95)
+    amp = _RecordingAMP(step_batch)
+    PPO(ac, PPOConfig(num_mini_batches=2, num_learning_epochs=2), torch.Generator().manual_seed(1)).update(
+        storage, amp
+    )
+    assert len(amp.calls) == 4
+    seen = torch.cat([state[:, 0] for state, _, _ in amp.calls])
+    for state, next_state, scan in amp.calls:
+        assert state.shape == (rows, 64)
+        torch.testing.assert_close(next_state, state + 1000.0)  # rows stay whole transitions
+        torch.testing.assert_close(scan[:, 0], state[:, 0])
+        assert state[:, 0].unique().numel() == rows  # drawn without replacement
+    assert seen.unique().numel() > rows  # different mini-batches, different transitions
 
 
 def test_nan_in_a_loss_is_named() -> None:

@@ -45,6 +45,10 @@ class AMPConfig:
     """Hidden layers of the discriminator MLP (paper: [1024, 512, 256], then a linear head)."""
     scan_embed_dim: int = 64
     """Size of the terrain embedding of the conditioned discriminator."""
+    step_batch: int = 0
+    """Policy transitions per discriminator step, drawn at random from the PPO mini-batch (as many
+    expert ones join them); 0 takes the whole mini-batch. The paper does not say; fewer is cheaper
+    (the discriminator's double backward dominates an AMP update on a CPU)."""
 
 
 def lsgan_loss(expert_scores: torch.Tensor, policy_scores: torch.Tensor) -> torch.Tensor:

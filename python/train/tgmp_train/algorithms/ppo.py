@@ -5,7 +5,8 @@ Per mini-batch: the clipped surrogate ``-min(r A, clip(r, 1 - e, 1 + e) A)``, th
 with the global gradient norm clipped. The learning rate is divided by 1.5 when the mean KL
 divergence between the old and new Gaussian exceeds twice the target, and multiplied by 1.5 when it
 falls below half of it. When an :class:`~tgmp_train.algorithms.amp.AMP` is given, each mini-batch
-also makes one discriminator step on its policy transitions. With ``symmetry`` on, every mini-batch
+also makes one discriminator step on its policy transitions (all of them, or a random
+``AMPConfig.step_batch`` of them). With ``symmetry`` on, every mini-batch
 is joined by its mirror image (:mod:`tgmp_train.algorithms.symmetry`: mirrored observations and
 actions with the same advantages, returns and old log-probabilities, as rsl_rl's symmetry
 augmentation), so both sides of a gait learn from each transition.
@@ -198,9 +199,12 @@ class PPO:
             stats = {f"loss/{name}": value.item() for name, value in terms.items()}
             stats["policy/kl"] = mean_kl
             if amp is not None:
-                for name, value in amp.update(
-                    batch.expert_state, batch.next_expert_state, batch.height_scan
-                ).items():
+                state, next_state, scan = batch.expert_state, batch.next_expert_state, batch.height_scan
+                if 0 < amp.config.step_batch < state.shape[0]:
+                    pick = torch.randperm(state.shape[0], generator=self.generator)[: amp.config.step_batch]
+                    pick = pick.to(state.device)
+                    state, next_state, scan = state[pick], next_state[pick], scan[pick]
+                for name, value in amp.update(state, next_state, scan).items():
                     stats[f"disc/{name}"] = value
             for name, value in stats.items():
                 sums[name] = sums.get(name, 0.0) + value
