@@ -36,7 +36,7 @@ mod config;
 mod error;
 mod expert;
 
-pub use builder::{FrameInputs, ObservationBuilder};
+pub use builder::{FrameInputs, MAX_ENVS, ObservationBuilder};
 pub use config::{
     DEFAULT_ANG_VEL_SCALE, DEFAULT_COMMAND_SCALE, DEFAULT_HEIGHT_SCAN_CLIP,
     DEFAULT_JOINT_POS_SCALE, DEFAULT_JOINT_VEL_SCALE, DEFAULT_OBS_CLIP, ObsConfig, frame_offsets,

@@ -3,8 +3,8 @@
 use approx::assert_relative_eq;
 use tgmp_core::kuavo::{DEFAULT_Q0, END_EFFECTORS};
 use tgmp_core::obs::{
-    ACTOR_FRAME_DIM, ExpertStateBuilder, FrameInputs, HISTORY_DIM, HISTORY_LEN, NUM_ACTIONS,
-    ObsConfig, ObsError, ObservationBuilder, PROPRIO_DIM, SCAN_LEN, frame_offsets,
+    ACTOR_FRAME_DIM, ExpertStateBuilder, FrameInputs, HISTORY_DIM, HISTORY_LEN, MAX_ENVS,
+    NUM_ACTIONS, ObsConfig, ObsError, ObservationBuilder, PROPRIO_DIM, SCAN_LEN, frame_offsets,
 };
 use tgmp_core::robot::RobotModel;
 
@@ -222,9 +222,20 @@ fn bad_inputs_are_rejected_without_writing() {
         })
     );
     assert_eq!(proprio(&builder, &[0.0; 6]), before);
+    for num_envs in [0, MAX_ENVS + 1, usize::MAX] {
+        assert_eq!(
+            ObservationBuilder::new(ObsConfig::default(), num_envs).unwrap_err(),
+            ObsError::EnvCount {
+                num_envs,
+                max: MAX_ENVS
+            }
+        );
+    }
     assert_eq!(
-        ObservationBuilder::new(ObsConfig::default(), 0).unwrap_err(),
-        ObsError::NoEnvs
+        ObservationBuilder::new(ObsConfig::default(), MAX_ENVS)
+            .unwrap()
+            .num_envs(),
+        MAX_ENVS
     );
     let mut short = vec![0.0; PROPRIO_DIM];
     assert!(builder.write_proprio(&[0.0; 6], &mut short).is_err());

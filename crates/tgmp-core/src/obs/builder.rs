@@ -4,6 +4,10 @@ use super::config::{ObsConfig, frame_offsets};
 use super::error::ObsError;
 use super::{ACTOR_FRAME_DIM, COMMAND_DIM, HISTORY_LEN, NUM_ACTIONS, PROPRIO_DIM, SCAN_LEN};
 
+/// The most robots one builder takes: 32 times the paper's 2,048, a 5-frame history of about
+/// 220 MB. Larger counts are refused before anything is allocated.
+pub const MAX_ENVS: usize = 65_536;
+
 /// One frame of raw (unscaled) actor inputs for a set of robots, row-major, one row per robot.
 #[derive(Debug, Clone, Copy)]
 pub struct FrameInputs<'a> {
@@ -76,10 +80,14 @@ impl ObservationBuilder {
     /// A builder for `num_envs` robots; the history starts at zero until the first reset.
     ///
     /// # Errors
-    /// [`ObsError::NoEnvs`] for zero robots, [`ObsError::Config`] for an invalid config.
+    /// [`ObsError::EnvCount`] for zero robots or more than [`MAX_ENVS`] (the history would not be
+    /// allocated: a failed allocation aborts the process), [`ObsError::Config`] for an invalid config.
     pub fn new(config: ObsConfig, num_envs: usize) -> Result<Self, ObsError> {
-        if num_envs == 0 {
-            return Err(ObsError::NoEnvs);
+        if num_envs == 0 || num_envs > MAX_ENVS {
+            return Err(ObsError::EnvCount {
+                num_envs,
+                max: MAX_ENVS,
+            });
         }
         config.validate()?;
         Ok(Self {

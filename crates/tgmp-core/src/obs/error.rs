@@ -53,9 +53,14 @@ pub enum ObsError {
         /// What is wrong with it.
         reason: &'static str,
     },
-    /// The builder was asked for zero robots.
-    #[error("an observation builder needs at least one robot")]
-    NoEnvs,
+    /// The builder was asked for no robots or for more than [`MAX_ENVS`](super::MAX_ENVS).
+    #[error("an observation builder takes 1 to {max} robots, got {num_envs}")]
+    EnvCount {
+        /// The requested number of robots.
+        num_envs: usize,
+        /// The largest number it takes.
+        max: usize,
+    },
     /// A robot model lacks a joint or end-effector link of the expert state.
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
