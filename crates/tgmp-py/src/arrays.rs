@@ -38,6 +38,11 @@ impl<'py> FloatArray<'py> {
             });
         }
         if let Ok(array) = obj.extract::<PyReadonlyArrayDyn<'py, f32>>() {
+            // `as_slice` also succeeds on a Fortran-ordered array (its memory order): only a
+            // C-contiguous one holds the values in C order.
+            if !array.is_c_contiguous() {
+                return Err(not_contiguous(name));
+            }
             let slice = array.as_slice().map_err(|_| not_contiguous(name))?;
             let widened = slice.iter().map(|&v| f64::from(v)).collect();
             return Ok(Self {
