@@ -21,6 +21,7 @@ use crate::msg::{
     ElevationMap, MotorMode, OperatorCommand, OperatorRequest, RobotCommand, RobotState,
     RuntimeStatus,
 };
+use crate::nonfinite::Float;
 use crate::policy::{Policy, PolicyRunError};
 use crate::robot::RobotLimits;
 use crate::safety::{self, ClampOptions};
@@ -66,14 +67,18 @@ impl ActionSource for Policy {
     }
 }
 
-/// The policy's inputs and output of one tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The policy's inputs and output of one tick (logged in the tick record, `crate::log::json`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "ipc", derive(schemars::JsonSchema))]
 pub struct PolicyIo {
     /// `proprio` (423).
+    #[serde(with = "Float::<[f32; PROPRIO_DIM]>")]
     pub proprio: [f32; PROPRIO_DIM],
     /// `height_scan` (63).
+    #[serde(with = "Float::<[f32; SCAN_LEN]>")]
     pub height_scan: [f32; SCAN_LEN],
     /// The raw `action` (26) as the network returned it.
+    #[serde(with = "Float::<[f32; NUM_ACTIONS]>")]
     pub action: [f32; NUM_ACTIONS],
 }
 

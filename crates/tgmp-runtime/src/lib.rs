@@ -5,6 +5,7 @@
 //!
 //! - [`config`]: the TOML configuration (unknown keys are errors);
 //! - [`msg`]: the `#[repr(C)]` payloads of the iceoryx2 services (docs/specification.md section 6);
+//! - [`nonfinite`]: how the logs write floats, NaN and infinities included;
 //! - [`contract`] and [`policy`]: the exported ONNX policy, its `tgmp.contract` metadata checked
 //!   against the robot and config, and inference (the allocation-free native executor, checked
 //!   against tract at load, or tract);
@@ -32,6 +33,7 @@ pub mod contract;
 pub mod controller;
 pub mod latency;
 pub mod msg;
+pub mod nonfinite;
 pub mod policy;
 pub mod robot;
 pub mod safety;

@@ -8,9 +8,17 @@
 //! Times are nanoseconds of the sender's monotonic clock; the runtime's watchdog uses its own
 //! receive time, never the sender's stamp. Joint arrays hold the [`NUM_MOTORS`] motors in wire
 //! order: the 26 policy joints (docs/specification.md section 1) followed by the two head joints.
+//!
+//! The state, command, operator command and status are logged as their serde JSON (floats as
+//! [`Float`] writes them, without the `reserved` padding), and with the `ipc` feature their log
+//! channels' JSON Schemas derive from the same definitions; maps and point clouds are logged as
+//! Foxglove messages (`crate::log::foxglove`).
 
 #[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+use crate::nonfinite::Float;
 
 pub use tgmp_core::obs::{NUM_ACTIONS, NUM_MOTORS};
 
@@ -23,7 +31,8 @@ pub const POINT_CAPACITY: usize = 24_576;
 pub const GRID_CAPACITY: usize = 65_536;
 
 /// State of the robot, sent by the robot driver or the simulator (`tgmp/robot/state`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("tgmp::RobotState"))]
 #[repr(C)]
 pub struct RobotState {
@@ -32,24 +41,33 @@ pub struct RobotState {
     /// Sender's message counter, incremented by one per message.
     pub sequence: u64,
     /// Joint positions, rad, wire order.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub q: [f64; NUM_MOTORS],
     /// Joint velocities, rad/s, wire order.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub qdot: [f64; NUM_MOTORS],
     /// Measured joint torques, N m, wire order.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub tau: [f64; NUM_MOTORS],
     /// Base orientation in the world frame as a unit quaternion (w, x, y, z).
+    #[serde(with = "Float::<[f64; 4]>")]
     pub base_quat: [f64; 4],
     /// Base angular velocity in the base frame (IMU gyroscope), rad/s.
+    #[serde(with = "Float::<[f64; 3]>")]
     pub gyro: [f64; 3],
     /// Specific force in the base frame (IMU accelerometer), m/s^2.
+    #[serde(with = "Float::<[f64; 3]>")]
     pub accel: [f64; 3],
     /// 1 when `base_pos` and `base_lin_vel` hold an estimate, 0 when they are absent.
     pub has_base_estimate: u32,
     /// Padding that keeps the layout explicit; always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Base position in the world (map) frame, m; meaningful when `has_base_estimate == 1`.
+    #[serde(with = "Float::<[f64; 3]>")]
     pub base_pos: [f64; 3],
     /// Base linear velocity in the world frame, m/s; meaningful when `has_base_estimate == 1`.
+    #[serde(with = "Float::<[f64; 3]>")]
     pub base_lin_vel: [f64; 3],
 }
 
@@ -100,7 +118,8 @@ impl MotorMode {
 /// Motor command, sent by the runtime at the policy rate (`tgmp/robot/command`).
 ///
 /// The robot side runs `tau = kp (q_target - q) + kd (qdot_target - qdot) + tau_ff` at 1 kHz.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(schemars::JsonSchema))]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("tgmp::RobotCommand"))]
 #[repr(C)]
 pub struct RobotCommand {
@@ -109,18 +128,24 @@ pub struct RobotCommand {
     /// Runtime's command counter.
     pub sequence: u64,
     /// Joint position targets, rad, wire order.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub q_target: [f64; NUM_MOTORS],
     /// Joint velocity targets, rad/s, wire order.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub qdot_target: [f64; NUM_MOTORS],
     /// Position gains, N m/rad.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub kp: [f64; NUM_MOTORS],
     /// Velocity gains, N m s/rad.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub kd: [f64; NUM_MOTORS],
     /// Feed-forward torques, N m.
+    #[serde(with = "Float::<[f64; NUM_MOTORS]>")]
     pub tau_ff: [f64; NUM_MOTORS],
     /// A [`MotorMode`] as its `u32` value.
     pub mode: u32,
     /// Padding that keeps the layout explicit; always 0.
+    #[serde(skip)]
     pub reserved: u32,
 }
 
@@ -247,7 +272,8 @@ impl OperatorRequest {
 }
 
 /// Velocity command and mode requests (`tgmp/operator/command`).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(schemars::JsonSchema))]
 #[cfg_attr(
     feature = "ipc",
     derive(ZeroCopySend),
@@ -260,15 +286,18 @@ pub struct OperatorCommand {
     /// Sender's message counter.
     pub sequence: u64,
     /// Velocity command `[v_x (m/s), v_y (m/s), w_z (rad/s)]` in the base's yaw frame.
+    #[serde(with = "Float::<[f64; 3]>")]
     pub velocity: [f64; 3],
     /// An [`OperatorRequest`] as its `u32` value.
     pub request: u32,
     /// Padding that keeps the layout explicit; always 0.
+    #[serde(skip)]
     pub reserved: u32,
 }
 
 /// The runtime's state machine, fault flags and loop timing (`tgmp/runtime/status`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "ipc", derive(schemars::JsonSchema))]
 #[cfg_attr(
     feature = "ipc",
     derive(ZeroCopySend),
@@ -293,6 +322,7 @@ pub struct RuntimeStatus {
     /// The reason of the last transition as a `TransitionReason` value.
     pub last_reason: u32,
     /// Padding that keeps the layout explicit; always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Transitions so far.
     pub transitions: u64,

@@ -17,7 +17,8 @@ use crate::config::{ConfigError, RuntimeConfig, ServicesConfig};
 use crate::contract::ContractError;
 use crate::controller::Controller;
 use crate::log::channels::{RUN_METADATA, TICK_TOPIC};
-use crate::log::json::{self, DecodeError};
+use crate::log::foxglove::Grid;
+use crate::log::json::{self, DecodeError, TickRecord};
 use crate::log::{Extent, LogError, LogReader, Logger};
 use crate::msg::{ElevationMap, OperatorCommand, RobotState};
 use crate::policy::{Policy, PolicyLoadError};
@@ -88,11 +89,13 @@ impl LoggedInput {
         data: &[u8],
     ) -> Option<Result<Self, DecodeError>> {
         Some(if topic == services.robot_state {
-            json::decode_state(data).map(|s| Self::State(Box::new(s)))
+            json::decode(data).map(|s| Self::State(Box::new(s)))
         } else if topic == services.elevation {
-            json::decode_elevation(data).map(Self::Map)
+            json::decode::<Grid>(data)
+                .and_then(|g| g.to_map())
+                .map(Self::Map)
         } else if topic == services.operator {
-            json::decode_operator(data).map(Self::Operator)
+            json::decode(data).map(Self::Operator)
         } else {
             return None;
         })
@@ -290,7 +293,7 @@ pub fn replay_with_config(
                 }
             }
         } else if topic == TICK_TOPIC {
-            let logged = json::decode_tick(&data).map_err(decode_err)?;
+            let logged: TickRecord = json::decode(&data).map_err(decode_err)?;
             let out = controller.tick(logged.time_ns, logged.dt_s);
             summary.ticks += 1;
             if out.status.mode != logged.mode {
@@ -316,14 +319,12 @@ pub fn replay_with_config(
                 (None, None) => {}
                 _ => summary.policy_mismatches += 1,
             }
-            logger.tick(
-                logged.time_ns,
-                logged.dt_s,
-                out.status.tick,
-                out.status.mode,
-                logged.deadline_missed,
-                out.policy_io,
-            );
+            logger.tick(&TickRecord {
+                tick: out.status.tick,
+                mode: out.status.mode,
+                io: out.policy_io.copied(),
+                ..logged
+            });
             logger.command(out.command);
             for tr in out.transitions.iter().flatten() {
                 logger.transition(logged.time_ns, tr);

@@ -19,6 +19,7 @@ use iceoryx2::prelude::ipc;
 use crate::config::RuntimeConfig;
 use crate::controller::{ActionSource, Controller};
 use crate::latency::{Stage, StageLatencies};
+use crate::log::json::TickRecord;
 use crate::log::{LogError, LogSummary, Logger};
 use crate::msg::{ElevationMap, OperatorCommand, RobotCommand, RobotState, RuntimeStatus};
 use crate::state_machine::Mode;
@@ -186,14 +187,14 @@ pub fn run<P: ActionSource>(
         );
         let missed = log_start.saturating_duration_since(next) > period;
         if let Some(l) = &logger {
-            l.tick(
-                now,
-                dt,
-                out.status.tick,
-                out.status.mode,
-                missed,
-                out.policy_io,
-            );
+            l.tick(&TickRecord {
+                time_ns: now,
+                dt_s: dt,
+                tick: out.status.tick,
+                mode: out.status.mode,
+                deadline_missed: missed,
+                io: out.policy_io.copied(),
+            });
             l.command(out.command);
             for t in out.transitions.iter().flatten() {
                 l.transition(now, t);

@@ -1,8 +1,9 @@
-//! MCAP logs of the runtime (docs/specification.md section 7): JSON channels with JSON Schemas, written by
-//! a thread behind bounded queues, the decoders replay uses, and the reader of logs cut short
-//! (`tgmp-runtime recover`).
+//! MCAP logs of the runtime (docs/specification.md section 7): JSON channels with JSON Schemas, both
+//! derived from one Rust type per message, written by a thread behind bounded queues, the decoding
+//! replay uses, and the reader of logs cut short (`tgmp-runtime recover`).
 
 pub mod channels;
+pub mod foxglove;
 pub mod json;
 pub mod recover;
 pub mod writer;

@@ -27,10 +27,10 @@ use std::time::{Duration, Instant};
 
 use mcap::records::MessageHeader;
 
-use super::channels::{self, ChannelSpec, EVENTS_TOPIC, RUN_METADATA, TICK_TOPIC};
-use super::json;
+use super::channels::{self, EVENTS_TOPIC, Message, RUN_METADATA, TICK_TOPIC};
+use super::foxglove::{self, Grid};
+use super::json::{self, StatusRecord, TickRecord, TransitionRecord};
 use crate::config::{LogConfig, ServicesConfig};
-use crate::controller::PolicyIo;
 use crate::msg::{
     ElevationMap, OperatorCommand, PointCloud, RobotCommand, RobotState, RuntimeStatus,
 };
@@ -88,40 +88,14 @@ pub struct LogSummary {
 #[derive(Debug, Clone, Copy)]
 #[allow(clippy::large_enum_variant)]
 enum Record {
-    State {
-        recv_ns: u64,
-        msg: RobotState,
-    },
-    Operator {
-        recv_ns: u64,
-        msg: OperatorCommand,
-    },
-    Command {
-        msg: RobotCommand,
-    },
-    Status {
-        msg: RuntimeStatus,
-    },
-    Tick {
-        time_ns: u64,
-        dt_s: f64,
-        tick: u64,
-        mode: u32,
-        deadline_missed: bool,
-        io: Option<PolicyIo>,
-    },
-    Transition {
-        time_ns: u64,
-        t: Transition,
-    },
-    Map {
-        recv_ns: u64,
-        id: u64,
-    },
-    Points {
-        recv_ns: u64,
-        id: u64,
-    },
+    State { recv_ns: u64, msg: RobotState },
+    Operator { recv_ns: u64, msg: OperatorCommand },
+    Command { msg: RobotCommand },
+    Status { msg: RuntimeStatus },
+    Tick(TickRecord),
+    Transition { time_ns: u64, t: Transition },
+    Map { recv_ns: u64, id: u64 },
+    Points { recv_ns: u64, id: u64 },
 }
 
 /// A side queue of large messages (maps, point clouds): the message goes into a bounded queue
@@ -345,25 +319,9 @@ impl Logger {
         self.push(Record::Status { msg: *msg });
     }
 
-    /// Logs one tick: whether its command missed the deadline, and the policy's inputs and
-    /// output when it ran.
-    pub fn tick(
-        &self,
-        time_ns: u64,
-        dt_s: f64,
-        tick: u64,
-        mode: u32,
-        deadline_missed: bool,
-        io: Option<&PolicyIo>,
-    ) {
-        self.push(Record::Tick {
-            time_ns,
-            dt_s,
-            tick,
-            mode,
-            deadline_missed,
-            io: io.copied(),
-        });
+    /// Logs one tick.
+    pub fn tick(&self, record: &TickRecord) {
+        self.push(Record::Tick(*record));
     }
 
     /// Logs a transition.
@@ -439,20 +397,27 @@ impl Channels {
         w: &mut mcap::Writer<W>,
         topics: &Topics,
     ) -> Result<Self, mcap::McapError> {
-        let mut add = |topic: &str, spec: ChannelSpec| -> Result<u16, mcap::McapError> {
-            let schema = w.add_schema(spec.schema_name, "jsonschema", spec.schema.as_bytes())?;
-            w.add_channel(schema, topic, "json", &BTreeMap::new())
-        };
         Ok(Self {
-            state: add(&topics.state, channels::STATE)?,
-            command: add(&topics.command, channels::COMMAND)?,
-            points: add(&topics.points, channels::POINT_CLOUD)?,
-            elevation: add(&topics.elevation, channels::GRID)?,
-            operator: add(&topics.operator, channels::OPERATOR)?,
-            status: add(&topics.status, channels::STATUS)?,
-            tick: add(TICK_TOPIC, channels::TICK)?,
-            events: add(EVENTS_TOPIC, channels::EVENT)?,
+            state: Self::channel::<RobotState, W>(w, &topics.state)?,
+            command: Self::channel::<RobotCommand, W>(w, &topics.command)?,
+            points: Self::channel::<foxglove::PointCloud, W>(w, &topics.points)?,
+            elevation: Self::channel::<Grid, W>(w, &topics.elevation)?,
+            operator: Self::channel::<OperatorCommand, W>(w, &topics.operator)?,
+            status: Self::channel::<StatusRecord, W>(w, &topics.status)?,
+            tick: Self::channel::<TickRecord, W>(w, TICK_TOPIC)?,
+            events: Self::channel::<TransitionRecord, W>(w, EVENTS_TOPIC)?,
         })
+    }
+
+    /// Adds the channel of `M` on `topic` with its schema.
+    fn channel<M: Message, W: std::io::Write + std::io::Seek>(
+        w: &mut mcap::Writer<W>,
+        topic: &str,
+    ) -> Result<u16, mcap::McapError> {
+        // Serialising a `Value` into memory cannot fail.
+        let schema = serde_json::to_vec(&channels::schema::<M>()).unwrap_or_default();
+        let schema = w.add_schema(M::SCHEMA_NAME, "jsonschema", &schema)?;
+        w.add_channel(schema, topic, "json", &BTreeMap::new())
     }
 }
 
@@ -540,45 +505,28 @@ impl WriterThread {
     ) -> Result<(), LogError> {
         let ch = self.channels;
         let (channel, log_time, publish_time, data) = match record {
-            Record::State { recv_ns, msg } => {
-                (ch.state, recv_ns, msg.time_ns, json::encode_state(&msg))
+            Record::State { recv_ns, msg } => (ch.state, recv_ns, msg.time_ns, json::encode(&msg)),
+            Record::Operator { recv_ns, msg } => {
+                (ch.operator, recv_ns, msg.time_ns, json::encode(&msg))
             }
-            Record::Operator { recv_ns, msg } => (
-                ch.operator,
-                recv_ns,
-                msg.time_ns,
-                json::encode_operator(&msg),
-            ),
-            Record::Command { msg } => (
-                ch.command,
-                msg.time_ns,
-                msg.time_ns,
-                json::encode_command(&msg),
-            ),
+            Record::Command { msg } => (ch.command, msg.time_ns, msg.time_ns, json::encode(&msg)),
             Record::Status { msg } => (
                 ch.status,
                 msg.time_ns,
                 msg.time_ns,
-                json::encode_status(&msg),
+                json::encode(&StatusRecord::from(&msg)),
             ),
-            Record::Tick {
-                time_ns,
-                dt_s,
-                tick,
-                mode,
-                deadline_missed,
-                io,
-            } => (
+            Record::Tick(record) => (
                 ch.tick,
-                time_ns,
-                time_ns,
-                json::encode_tick(time_ns, dt_s, tick, mode, deadline_missed, io.as_ref()),
+                record.time_ns,
+                record.time_ns,
+                json::encode(&record),
             ),
             Record::Transition { time_ns, t } => (
                 ch.events,
                 time_ns,
                 time_ns,
-                json::encode_transition(time_ns, &t),
+                json::encode(&TransitionRecord::new(time_ns, &t)),
             ),
             Record::Map { recv_ns, id } => {
                 let Some(map) = take(maps, id) else {
@@ -588,7 +536,7 @@ impl WriterThread {
                     ch.elevation,
                     recv_ns,
                     map.time_ns,
-                    json::encode_elevation(&map),
+                    json::encode(&Grid::from_map(&map)),
                 )
             }
             Record::Points { recv_ns, id } => {
@@ -599,7 +547,7 @@ impl WriterThread {
                     ch.points,
                     recv_ns,
                     cloud.time_ns,
-                    json::encode_points(&cloud),
+                    json::encode(&foxglove::PointCloud::from(&*cloud)),
                 )
             }
         };
@@ -671,7 +619,7 @@ mod tests {
         assert_eq!(maps.len(), 3);
         for data in maps {
             assert!(data.len() < 1024, "{} bytes", data.len());
-            let back = json::decode_elevation(&data).unwrap();
+            let back = json::decode::<Grid>(&data).unwrap().to_map().unwrap();
             assert!(back.valid_heights().is_none());
         }
     }
