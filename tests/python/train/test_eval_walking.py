@@ -3,12 +3,22 @@ zero action) passes the stand command and fails every moving one."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
+import pytest
 import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import EnvConfig
-from tgmp_train.eval.walking import COMMANDS, WalkingEvalConfig, evaluate
+from tgmp_train.eval.walking import (
+    COMMANDS,
+    RunManifestError,
+    WalkingEvalConfig,
+    _env_config,
+    evaluate,
+    run_env_config,
+)
 
 
 def zero_policy(proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tensor:
@@ -30,3 +40,32 @@ def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     assert not results["forward"].passed and abs(results["forward"].lin_vel_x_error - 0.5) < 0.1
     assert not results["backward"].passed and abs(results["backward"].lin_vel_x_error - 0.3) < 0.1
     assert not results["turn_left"].passed and abs(results["turn_left"].yaw_rate_error - 0.5) < 0.1
+
+
+def _run_dir(tmp_path: Path, env: dict) -> Path:
+    (tmp_path / "manifest.json").write_text(json.dumps({"config": {"env": env}}, default=str))
+    checkpoint = tmp_path / "model_10.pt"
+    checkpoint.write_bytes(b"")
+    return checkpoint
+
+
+def test_the_trained_environment_comes_from_the_run_manifest(tmp_path: Path) -> None:
+    trained = EnvConfig(num_envs=512)
+    trained.robot.action_scale = 0.5
+    trained.termination.joint_limit_margin = 0.1
+    checkpoint = _run_dir(tmp_path, dataclasses.asdict(trained))
+    env = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4))
+    assert env.robot.action_scale == 0.5 and env.termination.joint_limit_margin == 0.1
+    assert env.num_envs == 4 * len(COMMANDS) and env.domain_rand.push_interval == 0.0
+    default = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, env_from_run=False))
+    assert default.robot.action_scale == 0.25 and default.termination.joint_limit_margin == 0.0
+    assert run_env_config(tmp_path / "policy.onnx") is None
+
+
+def test_a_manifest_from_another_version_is_refused_with_the_way_out(tmp_path: Path) -> None:
+    checkpoint = _run_dir(tmp_path, {"num_envs": 8, "retired_field": 1})
+    with pytest.raises(RunManifestError, match="retired_field.*--no-env-from-run"):
+        _env_config(WalkingEvalConfig(policy=checkpoint))
+    (tmp_path / "manifest.json").write_text("{not json")
+    with pytest.raises(RunManifestError, match="no readable environment config"):
+        run_env_config(checkpoint)

@@ -68,6 +68,10 @@ class WalkingEvalConfig:
     """Physics threads."""
     output: Path | None = None
     """Optional JSON file for the result."""
+    env_from_run: bool = True
+    """Start from the environment of the run that wrote ``policy`` (the ``manifest.json`` beside a
+    checkpoint: its gains, action scale, terminations and randomisation), so the policy meets the
+    robot it was trained on; ``env`` below applies with ``--no-env-from-run`` or without a manifest."""
     env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=64))
     """Environment (its terrain becomes flat, its pushes off, its episode the trial duration)."""
 
@@ -86,8 +90,35 @@ class CommandResult:
     passed: bool
 
 
+class RunManifestError(ValueError):
+    """The ``manifest.json`` beside a checkpoint holds no environment this version can build."""
+
+
+def run_env_config(policy: Path) -> EnvConfig | None:
+    """The environment config of the run that wrote a checkpoint, from the ``manifest.json`` beside
+    it; None when there is none (an ONNX file, a checkpoint copied alone).
+
+    Raises:
+        RunManifestError: The manifest is not JSON or its environment has keys this version lacks
+            (an older run: evaluate it with ``--no-env-from-run`` and explicit ``--env.*`` flags).
+    """
+    manifest = policy.parent / "manifest.json"
+    if policy.suffix == ".onnx" or not manifest.is_file():
+        return None
+    try:
+        env = json.loads(manifest.read_text())["config"]["env"]
+        return EnvConfig.from_dict(env)
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise RunManifestError(f"{manifest}: no readable environment config ({err!r})") from err
+    except ValueError as err:
+        raise RunManifestError(
+            f"{manifest}: {err}; evaluate with --no-env-from-run and the run's settings as --env.* flags"
+        ) from err
+
+
 def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
-    env = copy.deepcopy(cfg.env)
+    from_run = run_env_config(cfg.policy) if cfg.env_from_run else None
+    env = copy.deepcopy(cfg.env if from_run is None else from_run)
     env.num_envs = cfg.trials * len(COMMANDS)
     env.seed = cfg.seed
     env.sim.nthread = cfg.threads
@@ -186,9 +217,15 @@ def execute(cfg: WalkingEvalConfig) -> None:
         payload = {
             "policy": str(cfg.policy),
             "passed": verdict,
-            "commands": {k: asdict(v) for k, v in results.items()},
+            "commands": {
+                k: {
+                    f: (None if isinstance(x, float) and not np.isfinite(x) else x)
+                    for f, x in asdict(v).items()
+                }
+                for k, v in results.items()
+            },
         }
-        cfg.output.write_text(json.dumps(payload, indent=2) + "\n")
+        cfg.output.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
 
 
 def main() -> None:
