@@ -401,18 +401,12 @@ class Pipeline:
         if init is not None and init.is_dir():
             init = _newest(init)
 
+        expert.runner.init_from = init
+
         def run(directory: Path, resume: bool) -> list[Path]:
             from tgmp_train.runners import train
 
-            c = copy.deepcopy(expert)
-            c.runner.log_dir = directory
-            c.runner.init_from = init
-            if latest_checkpoint(directory) is not None:
-                c.runner.resume = directory
-            runner = train.build_expert_runner(c)
-            runner.learn()
-            runner.close()
-            return [_newest(directory)]
+            return _train_in(expert, directory, train.build_expert_runner)
 
         return Stage(f"expert/{kind}", expert, (*motions, *((init,) if init else ())), run)
 
@@ -455,14 +449,7 @@ class Pipeline:
         def run(directory: Path, resume: bool) -> list[Path]:
             from tgmp_train.runners import train
 
-            c = copy.deepcopy(policy)
-            c.runner.log_dir = directory
-            if latest_checkpoint(directory) is not None:
-                c.runner.resume = directory
-            runner = train.build_policy_runner(c)
-            runner.learn()
-            runner.close()
-            return [_newest(directory)]
+            return _train_in(policy, directory, train.build_policy_runner)
 
         return Stage(f"policy/{method}", policy, inputs, run)
 
@@ -573,6 +560,19 @@ METHOD_NAMES: dict[str, str] = {
 
 def _policy_dt(env: EnvConfig) -> float:
     return env.sim.timestep * env.sim.decimation
+
+
+def _train_in(config: Any, directory: Path, build: Callable[[Any], Any]) -> list[Path]:
+    """Trains a copy of ``config`` with its run directory ``directory``, resuming from the newest
+    checkpoint there; returns that run's newest checkpoint."""
+    c = copy.deepcopy(config)
+    c.runner.log_dir = directory
+    if latest_checkpoint(directory) is not None:
+        c.runner.resume = directory
+    runner = build(c)
+    runner.learn()
+    runner.close()
+    return [_newest(directory)]
 
 
 def _newest(directory: Path) -> Path:

@@ -8,7 +8,9 @@ for a long run)."""
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
@@ -19,6 +21,8 @@ from tgmp_train.data.errors import MotionError
 from tgmp_train.data.gmr import load_gmr_pickle, save_gmr_pickle
 from tgmp_train.data.leju import load_leju_csv
 from tgmp_train.data.motion import Motion
+
+T = TypeVar("T")
 
 EXAMPLES = int(os.environ.get("TGMP_FUZZ_EXAMPLES", "150"))
 FUZZ = settings(
@@ -113,21 +117,27 @@ def test_the_unmutated_files_load(
     _check_motion(load_gmr_pickle(tmp_path / "a.pkl"))
 
 
+def _load_or_refuse(load: Callable[[Path], T], path: Path, data: bytes) -> T | None:
+    """``load(path)`` with ``data`` written to ``path``; None when it is refused with a MotionError
+    that says something."""
+    path.write_bytes(data)
+    try:
+        return load(path)
+    except MotionError as err:
+        assert str(err)
+        return None
+
+
 @FUZZ
 @given(data=st.data())
 def test_a_mutated_bvh_loads_finite_or_is_refused(
     bvh_bytes: bytes, tmp_path: Path, data: st.DataObject
 ) -> None:
-    path = tmp_path / "m.bvh"
-    path.write_bytes(data.draw(mutations(bvh_bytes)))
-    try:
-        bvh = load_bvh(path)
-    except MotionError as err:
-        assert str(err)
-        return
-    assert bvh.num_frames > 0 and np.isfinite(bvh.frame_time) and bvh.frame_time > 0
-    assert np.all(np.isfinite(bvh.frames)) and np.all(np.isfinite(bvh.offsets))
-    assert bvh.frames.shape[1] == sum(len(c) for c in bvh.channels)
+    bvh = _load_or_refuse(load_bvh, tmp_path / "m.bvh", data.draw(mutations(bvh_bytes)))
+    if bvh is not None:
+        assert bvh.num_frames > 0 and np.isfinite(bvh.frame_time) and bvh.frame_time > 0
+        assert np.all(np.isfinite(bvh.frames)) and np.all(np.isfinite(bvh.offsets))
+        assert bvh.frames.shape[1] == sum(len(c) for c in bvh.channels)
 
 
 @FUZZ
@@ -135,14 +145,9 @@ def test_a_mutated_bvh_loads_finite_or_is_refused(
 def test_a_mutated_leju_csv_loads_finite_or_is_refused(
     csv_bytes: bytes, tmp_path: Path, data: st.DataObject
 ) -> None:
-    path = tmp_path / "m.csv"
-    path.write_bytes(data.draw(mutations(csv_bytes)))
-    try:
-        motion = load_leju_csv(path)
-    except MotionError as err:
-        assert str(err)
-        return
-    _check_motion(motion)
+    motion = _load_or_refuse(load_leju_csv, tmp_path / "m.csv", data.draw(mutations(csv_bytes)))
+    if motion is not None:
+        _check_motion(motion)
 
 
 @FUZZ
@@ -150,11 +155,6 @@ def test_a_mutated_leju_csv_loads_finite_or_is_refused(
 def test_a_mutated_gmr_pickle_loads_finite_or_is_refused(
     gmr_bytes: bytes, tmp_path: Path, data: st.DataObject
 ) -> None:
-    path = tmp_path / "m.pkl"
-    path.write_bytes(data.draw(mutations(gmr_bytes)))
-    try:
-        motion = load_gmr_pickle(path)
-    except MotionError as err:
-        assert str(err)
-        return
-    _check_motion(motion)
+    motion = _load_or_refuse(load_gmr_pickle, tmp_path / "m.pkl", data.draw(mutations(gmr_bytes)))
+    if motion is not None:
+        _check_motion(motion)
