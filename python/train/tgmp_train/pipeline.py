@@ -490,10 +490,11 @@ class Pipeline:
             from tgmp_train.eval.report import run_report
             from tgmp_train.eval.rollouts import reference_from_dataset, save_reference
 
-            dt = _policy_dt(EnvConfig())
+            loaded = [StateTerrainDataset.load(path) for path in datasets]
+            dt = float(loaded[0].dt)  # the report resamples the reference to its rollouts' step
             joined: dict[str, list] = {}
-            for path in datasets:
-                for kind, clips in reference_from_dataset(StateTerrainDataset.load(path), dt).items():
+            for dataset in loaded:
+                for kind, clips in reference_from_dataset(dataset, dt).items():
                     joined.setdefault(kind, []).extend(clips)
             reference = directory / "reference.npz"
             save_reference(reference, joined, dt)
