@@ -4,10 +4,11 @@
 //! the case count:
 //!
 //! ```text
-//! PROPTEST_CASES=100000 cargo test -p tgmp-core --test fuzz_urdf -- --nocapture
+//! PROPTEST_CASES=200000 cargo test -p tgmp-core --test fuzz_urdf urdf_reader -- --nocapture
 //! ```
 //!
-//! (about 10 minutes on one core; the test prints the cases run and their time).
+//! (about 10 minutes: 40,000 cases took 104 s on a shared 2-core machine; the test prints the
+//! cases run and their time).
 
 mod fuzz;
 
