@@ -68,6 +68,14 @@ pub enum PolicyLoadError {
         /// The first difference.
         what: String,
     },
+    /// Loading the model panicked (inside tract, on a malformed graph).
+    #[error("policy {path} is malformed: loading it panicked ({message})")]
+    Panicked {
+        /// The file.
+        path: PathBuf,
+        /// The panic's message.
+        message: String,
+    },
     /// tract could not type or optimise the model for batch 1.
     #[error("policy {path} cannot be prepared for batch 1: {message}")]
     Plan {
@@ -215,8 +223,30 @@ impl Policy {
         Self::from_bytes_with(&read(path)?, path, Some(isa))
     }
 
-    /// [`Policy::from_bytes`] with the native executor on `isa`, or tract for `None`.
+    /// [`Policy::from_bytes`] with the native executor on `isa`, or tract for `None`. A panic
+    /// while loading (tract indexes out of bounds on some malformed graphs, such as a
+    /// `Flatten` of a scalar) is an error naming the file, not the end of the process.
     fn from_bytes_with(
+        bytes: &[u8],
+        path: &Path,
+        isa: Option<Isa>,
+    ) -> Result<Self, PolicyLoadError> {
+        std::panic::catch_unwind(|| Self::from_bytes_unguarded(bytes, path, isa)).unwrap_or_else(
+            |payload| {
+                let message = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| (*s).to_owned())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "no message".to_owned());
+                Err(PolicyLoadError::Panicked {
+                    path: path.to_owned(),
+                    message,
+                })
+            },
+        )
+    }
+
+    fn from_bytes_unguarded(
         bytes: &[u8],
         path: &Path,
         isa: Option<Isa>,

@@ -243,7 +243,7 @@ impl<'a> LogReader<'a> {
             op::HEADER | op::METADATA | op::SCHEMA | op::CHANNEL | op::MESSAGE
                 if !self.in_summary =>
             {
-                match mcap::parse_record(opcode, body) {
+                match parse(opcode, body) {
                     Ok(r) => {
                         if opcode == op::MESSAGE {
                             self.extent.messages += 1;
@@ -259,7 +259,7 @@ impl<'a> LogReader<'a> {
             op::ATTACHMENT => self.extent.attachments += 1,
             op::DATA_END => self.in_summary = true,
             op::FOOTER => {
-                if let Err(e) = mcap::parse_record(opcode, body) {
+                if let Err(e) = parse(opcode, body) {
                     self.malformed(format!("the footer: {e}"));
                     return None;
                 }
@@ -306,7 +306,7 @@ impl Iterator for LogReader<'_> {
 
 /// The schemas, channels and messages of one whole chunk record (opcode and length included),
 /// decoded by the `mcap` crate's sans-io reader with CRC checks and [`RECORD_LIMIT`].
-fn decode_chunk(mut record: &[u8]) -> Result<Vec<Record<'static>>, McapError> {
+fn decode_chunk(mut record: &[u8]) -> Result<Vec<Record<'static>>, String> {
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -316,7 +316,7 @@ fn decode_chunk(mut record: &[u8]) -> Result<Vec<Record<'static>>, McapError> {
     );
     let mut records = Vec::new();
     while let Some(event) = reader.next_event() {
-        match event? {
+        match event.map_err(|e| e.to_string())? {
             LinearReadEvent::ReadRequest(need) => {
                 let n = need.min(record.len());
                 reader.insert(n).copy_from_slice(&record[..n]);
@@ -325,12 +325,85 @@ fn decode_chunk(mut record: &[u8]) -> Result<Vec<Record<'static>>, McapError> {
             }
             LinearReadEvent::Record { data, opcode } => {
                 if matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
-                    records.push(mcap::parse_record(opcode, data)?.into_owned());
+                    records.push(parse(opcode, data)?.into_owned());
                 }
             }
         }
     }
     Ok(records)
+}
+
+/// `mcap::parse_record` on a record body whose length prefixes have been checked first: the
+/// `mcap` crate allocates a string's or byte array's declared length before reading it, so one
+/// corrupt prefix in a small record would make it allocate up to 4 GiB.
+fn parse(opcode: u8, body: &[u8]) -> Result<Record<'_>, String> {
+    let mut r = Prefixed(body);
+    match opcode {
+        op::HEADER => {
+            r.field("profile")?;
+            r.field("library")?;
+        }
+        op::SCHEMA => {
+            r.skip(2, "id")?;
+            r.field("name")?;
+            r.field("encoding")?;
+            r.field("data")?;
+        }
+        op::CHANNEL => {
+            r.skip(4, "id and schema id")?;
+            r.field("topic")?;
+            r.field("message encoding")?;
+            r.map("metadata")?;
+        }
+        op::METADATA => {
+            r.field("name")?;
+            r.map("metadata")?;
+        }
+        _ => {}
+    }
+    mcap::parse_record(opcode, body).map_err(|e| e.to_string())
+}
+
+/// The fields of a record body that [`parse`] checks, in order: a field with a `u32` length
+/// prefix must fit in what is left.
+struct Prefixed<'a>(&'a [u8]);
+
+impl<'a> Prefixed<'a> {
+    fn skip(&mut self, n: usize, field: &str) -> Result<(), String> {
+        self.0 = self
+            .0
+            .get(n..)
+            .ok_or_else(|| format!("the record ends inside its {field}"))?;
+        Ok(())
+    }
+
+    /// A string or byte array: its `u32` length, then that many bytes.
+    fn field(&mut self, field: &str) -> Result<&'a [u8], String> {
+        let len = self
+            .0
+            .first_chunk::<4>()
+            .ok_or_else(|| format!("the record ends inside the length of its {field}"))?;
+        let len = u32::from_le_bytes(*len) as usize;
+        let rest = &self.0[4..];
+        let Some(value) = rest.get(..len) else {
+            return Err(format!(
+                "its {field} declares {len} bytes, more than the {} left in the record",
+                rest.len()
+            ));
+        };
+        self.0 = &rest[len..];
+        Ok(value)
+    }
+
+    /// A map of strings: its `u32` byte length, then (key, value) pairs of strings.
+    fn map(&mut self, field: &str) -> Result<(), String> {
+        let mut entries = Prefixed(self.field(field)?);
+        while !entries.0.is_empty() {
+            entries.field(&format!("{field} key"))?;
+            entries.field(&format!("{field} value"))?;
+        }
+        Ok(())
+    }
 }
 
 /// Errors of [`recover`].
@@ -741,5 +814,64 @@ mod tests {
         let mut reader = LogReader::new(&huge).unwrap();
         assert!(reader.next().is_none());
         assert_eq!(reader.extent().end, End::Cut { offset: 8 });
+    }
+
+    #[test]
+    fn a_length_prefix_past_its_record_is_refused_before_it_is_allocated() {
+        let dir = TempDir::new("prefix");
+        let path = dir.0.join("full.mcap");
+        write_log(&path, 1500);
+        let bytes = std::fs::read(&path).unwrap();
+        // The header record starts after the magic: its profile's length prefix follows the
+        // opcode and the record length.
+        assert_eq!(bytes[8], op::HEADER);
+        for declared in [u32::MAX, 1 << 30, 4096] {
+            let mut bad = bytes.clone();
+            bad[17..21].copy_from_slice(&declared.to_le_bytes());
+            let mut reader = LogReader::new(&bad).unwrap();
+            assert!(reader.next().is_none());
+            let End::Malformed { offset, problem } = &reader.extent().end else {
+                panic!("{}", reader.extent());
+            };
+            assert_eq!(*offset, 8);
+            assert!(
+                problem.contains(&format!("its profile declares {declared} bytes, more than")),
+                "{problem}"
+            );
+        }
+        // Each checked record kind: a metadata map entry, and a schema's data inside a chunk.
+        let meta = [
+            &b"name"[..].len().to_le_bytes()[..4],
+            b"name",
+            &10u32.to_le_bytes(),
+            &1u32.to_le_bytes(),
+            b"k",
+            &100u32.to_le_bytes(),
+            b"v",
+        ]
+        .concat();
+        let err = parse(op::METADATA, &meta).err().unwrap();
+        assert!(
+            err.contains("its metadata value declares 100 bytes, more than the 1 left"),
+            "{err}"
+        );
+        let schema = [
+            &7u16.to_le_bytes()[..],
+            &[0; 4],
+            &[0; 4],
+            &(1u32 << 31).to_le_bytes(),
+        ]
+        .concat();
+        let err = parse(op::SCHEMA, &schema).err().unwrap();
+        assert!(err.contains("its data declares 2147483648 bytes"), "{err}");
+        let short = parse(op::CHANNEL, &[1, 0, 1]).err().unwrap();
+        assert!(
+            short.contains("ends inside its id and schema id"),
+            "{short}"
+        );
+        // The unmodified records still parse.
+        let mut good = LogReader::new(&bytes).unwrap();
+        assert!(good.by_ref().count() > 100);
+        assert_eq!(good.extent().end, End::Finished);
     }
 }

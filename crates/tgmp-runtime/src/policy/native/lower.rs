@@ -6,11 +6,19 @@ use tract_onnx::pb::{GraphProto, NodeProto};
 
 use super::plan::{Act, BinOp, NativePlan, Region, Step};
 use super::proto::{
-    Const, Data, attr, broadcast, constant_attr, floats, ints, normalise_axis, reshape_target,
-    squeeze, tensor_const, unsqueeze,
+    Const, Data, attr, broadcast, constant_attr, elements, floats, ints, normalise_axis,
+    reshape_target, squeeze, tensor_const, unsqueeze,
 };
 use super::{Lowered, Unsupported};
 use crate::policy::kernels::{self, Isa, PAD};
+
+/// Largest pad, stride or dilation a convolution may declare: far above any policy network's,
+/// and a bound on the sizes a corrupt attribute can make the lowering compute.
+const MAX_CONV_ATTR: i64 = 1 << 12;
+/// Most entries of a convolution's patch table (output positions x kernel taps, 4 bytes each:
+/// 64 MiB): the scan encoder's is about 4,000, and a corrupt pad must not make the lowering
+/// allocate without bound.
+const MAX_PATCH_ENTRIES: usize = 1 << 24;
 
 impl NativePlan {
     /// Lowers `graph` for batch 1: `inputs` are the graph inputs with their widths (each fed as
@@ -337,7 +345,7 @@ impl Builder {
                 }
             }
         };
-        if new_shape.iter().product::<usize>() != total {
+        if elements(&new_shape) != Some(total) {
             return Err(format!("cannot view {shape:?} as {new_shape:?}"));
         }
         self.set(node, view(v, Some(new_shape)))
@@ -536,7 +544,9 @@ impl Builder {
         };
         let strides = ints_attr("strides", vec![1, 1]);
         let dilations = ints_attr("dilations", vec![1, 1]);
-        let positive = |v: &[i64], n: usize, min: i64| v.len() == n && v.iter().all(|&x| x >= min);
+        let positive = |v: &[i64], n: usize, min: i64| {
+            v.len() == n && v.iter().all(|&x| (min..=MAX_CONV_ATTR).contains(&x))
+        };
         if !(positive(&pads, 4, 0) && positive(&strides, 2, 1) && positive(&dilations, 2, 1)) {
             return Err(format!(
                 "pads {pads:?}, strides {strides:?}, dilations {dilations:?}"
@@ -554,6 +564,15 @@ impl Builder {
         let ow = (wd + pl + pr - span_w) / sw + 1;
         let positions = oh * ow;
         let depth = ch * kh * kw;
+        if positions
+            .checked_mul(depth)
+            .is_none_or(|n| n > MAX_PATCH_ENTRIES)
+        {
+            return Err(format!(
+                "{positions} output positions of {depth} taps: more than the {MAX_PATCH_ENTRIES} \
+                 patch entries the executor allows"
+            ));
+        }
         let ldb = m.div_ceil(PAD) * PAD;
         // The patches `col[p, k]` (tap k of output position p) as arena indices, row major.
         let zero = u32::try_from(self.zero).map_err(|_| "the plan is too large")?;

@@ -46,6 +46,11 @@ pub(super) fn normalise_axis(axis: i64, rank: usize) -> Lowered<usize> {
         .ok_or_else(|| format!("axis {axis} for rank {rank}"))
 }
 
+/// The number of elements of `shape`; None when it overflows `usize` (a hostile shape).
+pub(super) fn elements(shape: &[usize]) -> Option<usize> {
+    shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d))
+}
+
 pub(super) fn reshape_target(
     shape: &[usize],
     spec: &[i64],
@@ -70,7 +75,7 @@ pub(super) fn reshape_target(
         }
     }
     if let Some(i) = infer {
-        let known: usize = out.iter().product();
+        let known = elements(&out).unwrap_or(0);
         if known == 0 || !total.is_multiple_of(known) {
             return Err(format!("cannot reshape {shape:?} to {spec:?}"));
         }
@@ -186,9 +191,7 @@ pub(super) fn tensor_const(t: &TensorProto) -> Lowered<Const> {
         .iter()
         .map(|&d| usize::try_from(d).map_err(|_| format!("dimension {d}")))
         .collect::<Lowered<Vec<_>>>()?;
-    let count = shape
-        .iter()
-        .try_fold(1usize, |n, &d| n.checked_mul(d))
+    let count = elements(&shape)
         .ok_or_else(|| format!("tensor `{}` of shape {shape:?} is too large", t.name))?;
     let raw = |width: usize| {
         (count.checked_mul(width) == Some(t.raw_data.len()))
