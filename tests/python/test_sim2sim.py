@@ -10,6 +10,8 @@ from __future__ import annotations
 import base64
 import json
 import pathlib
+import subprocess
+import threading
 
 import numpy as np
 import pytest
@@ -17,7 +19,7 @@ import tgmp
 import tomllib
 from conftest import ROOT, URDF
 from mcap.reader import make_reader
-from tgmp_train.sim2sim import Sim2SimConfig, run
+from tgmp_train.sim2sim import Sim2SimConfig, run, simulate
 
 Q = np.zeros(28)
 QUAT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -87,6 +89,7 @@ def test_the_runtime_stands_the_simulated_robot_and_logs_it(
     assert result.clouds == 30
     assert result.last_mode == "standing"
     assert not result.fell, "the PD from the runtime's commands must hold the robot up"
+    assert result.watchdog_trips == 0, "the runtime's commands kept coming"
     assert abs(result.distance) < 0.05
 
     services = tomllib.loads(config.read_text())["services"]
@@ -118,6 +121,35 @@ def test_the_runtime_stands_the_simulated_robot_and_logs_it(
         assert np.median(points[:, 2]) > 0.5
         q = cloud["pose"]["orientation"]
         assert abs(np.linalg.norm([q["w"], q["x"], q["y"], q["z"]]) - 1.0) < 1e-6
+
+
+def test_the_bridge_damps_when_the_runtime_is_killed(
+    runtime_setup: tuple[pathlib.Path, pathlib.Path], tmp_path: pathlib.Path
+) -> None:
+    """A SIGKILLed runtime sends no damping command: the bridge's watchdog must damp by itself."""
+    bins, fixture_config = runtime_setup
+    config = _bundled_config(fixture_config, tmp_path)
+    link = _link(config)
+    assert link.command_timeout_s == 0.1
+    assert link.damping_kd == 3.0
+    assert not link.command_expired(), "no command has arrived: the motors stay passive"
+    runtime = subprocess.Popen(
+        [bins / "tgmp-runtime", "run", "-c", config], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    kill = threading.Timer(3.0, runtime.kill)
+    kill.start()
+    try:
+        cfg = Sim2SimConfig(runtime_config=config, duration=5.0, start_after=1e9)
+        result = simulate(cfg, link)
+    finally:
+        kill.cancel()
+        runtime.kill()
+        runtime.communicate(timeout=30)
+    assert runtime.returncode == -9
+    assert result.commands > 50, "the runtime commanded the robot before it was killed"
+    assert result.watchdog_trips == 1
+    assert result.watchdog_t is not None and 1.0 < result.watchdog_t < 5.0
+    assert link.command_expired()
 
 
 def test_the_link_rejects_bad_messages(runtime_setup: tuple[pathlib.Path, pathlib.Path]) -> None:

@@ -4,9 +4,12 @@
 //! it publishes `tgmp/robot/state` and `tgmp/perception/points`, receives `tgmp/robot/command`
 //! and `tgmp/runtime/status`, and may act as the operator. The payloads are the runtime's own
 //! `#[repr(C)]` types (`tgmp_runtime::msg`), so the layouts are defined once and iceoryx2
-//! refuses a process built from another layout.
+//! refuses a process built from another layout. It runs the robot side's command watchdog
+//! (`tgmp_runtime::safety::CommandWatchdog`, docs/specification.md section 6) on the commands it
+//! receives, so a simulator damps as a robot driver must when the runtime goes silent.
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use iceoryx2::node::Node;
 use iceoryx2::port::publisher::Publisher;
@@ -23,6 +26,7 @@ use tgmp_runtime::msg::{
     MotorMode, NUM_MOTORS, OperatorCommand, OperatorRequest, POINT_CAPACITY, PointCloud,
     RobotCommand, RobotState, RuntimeStatus,
 };
+use tgmp_runtime::safety::CommandWatchdog;
 use tgmp_runtime::state_machine::Mode;
 
 use crate::arrays::FloatArray;
@@ -74,25 +78,30 @@ pub(crate) struct PyRobotLink {
     points_seq: u64,
     operator_seq: u64,
     cloud: Box<PointCloud>,
+    watchdog: CommandWatchdog,
+    timeout_s: f64,
+    damping_kd: f64,
+    clock: Instant,
     // Declared last: ports are dropped before their node.
     _node: Node<ipc::Service>,
 }
 
 #[pymethods]
 impl PyRobotLink {
-    /// Opens the services named in the runtime config `config` (TOML; the default names when
-    /// None) as node `name`. The node does not take over SIGINT: Python keeps Ctrl-C.
+    /// Opens the services named in the runtime config `config` (TOML; the defaults when None)
+    /// as node `name`, with its command watchdog (`safety.robot-command-timeout-s`,
+    /// `gains.damping-kd`). The node does not take over SIGINT: Python keeps Ctrl-C.
     #[new]
     #[pyo3(signature = (config=None, name="tgmp-sim"))]
     fn new(config: Option<PathBuf>, name: &str) -> PyResult<Self> {
-        let names = match config {
+        let config = match config {
             Some(path) => {
-                RuntimeConfig::from_file(&path)
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?
-                    .services
+                RuntimeConfig::from_file(&path).map_err(|e| PyValueError::new_err(e.to_string()))?
             }
-            None => ServicesConfig::default(),
+            None => RuntimeConfig::default(),
         };
+        let names: ServicesConfig = config.services;
+        let timeout_s = config.safety.robot_command_timeout_s;
         let node = services::passive_node(name).map_err(link_err)?;
         Ok(Self {
             state_pub: services::publisher(&node, &names.robot_state).map_err(link_err)?,
@@ -105,6 +114,10 @@ impl PyRobotLink {
             points_seq: 0,
             operator_seq: 0,
             cloud: PointCloud::zeroed_box(),
+            watchdog: CommandWatchdog::new(timeout_s),
+            timeout_s,
+            damping_kd: config.gains.damping_kd,
+            clock: Instant::now(),
             _node: node,
         })
     }
@@ -223,11 +236,17 @@ impl PyRobotLink {
     /// The newest `tgmp/robot/command` received since the last call (older queued ones are
     /// dropped, as a 1 kHz PD would), as a dict of `time_ns`, `sequence`, `q_target`,
     /// `qdot_target`, `kp`, `kd`, `tau_ff` ((28,) each) and `mode` ("passive", "position",
-    /// "damping"); None when nothing arrived. A command with an unknown mode raises LinkError.
-    fn receive_command<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+    /// "damping"); None when nothing arrived or the newest is not fresh (its `sequence` not above
+    /// the last fresh one: it neither feeds the watchdog nor may be applied). A command with an
+    /// unknown mode raises LinkError.
+    fn receive_command<'py>(&mut self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(cmd) = latest(&self.command_sub, &self.names.robot_command)? else {
             return Ok(None);
         };
+        let now_ns = self.clock.elapsed().as_nanos() as u64;
+        if !self.watchdog.on_command(&cmd, now_ns) {
+            return Ok(None);
+        }
         let mode = match MotorMode::from_u32(cmd.mode) {
             Some(MotorMode::Passive) => "passive",
             Some(MotorMode::Position) => "position",
@@ -249,6 +268,26 @@ impl PyRobotLink {
         d.set_item("tau_ff", array(py, &cmd.tau_ff))?;
         d.set_item("mode", mode)?;
         Ok(Some(d))
+    }
+
+    /// True when a command has arrived but no fresh one within `command_timeout_s` (wall
+    /// clock): the driver must damp every motor (`tau = -damping_kd * qdot`) until
+    /// `receive_command` returns a fresh one.
+    fn command_expired(&self) -> bool {
+        self.watchdog
+            .expired(self.clock.elapsed().as_nanos() as u64)
+    }
+
+    /// The watchdog's timeout, s (`safety.robot-command-timeout-s` of the config).
+    #[getter]
+    fn command_timeout_s(&self) -> f64 {
+        self.timeout_s
+    }
+
+    /// The damping gain the driver applies when the watchdog expires (`gains.damping-kd`).
+    #[getter]
+    fn damping_kd(&self) -> f64 {
+        self.damping_kd
     }
 
     /// The newest `tgmp/runtime/status` since the last call as a dict (`tick`, `mode` name,

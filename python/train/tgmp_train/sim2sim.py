@@ -12,6 +12,9 @@ The bridge stands where the robot driver and the LiDAR driver stand on the real 
 - applies the newest ``tgmp/robot/command`` with a PD at ``physics_hz`` (``tau = kp (q* - q) +
   kd (qdot* - qdot) + tau_ff``, clipped to the URDF effort limits; damping ``-kd qdot``; passive
   zero), as the robot's 1 kHz joint loop does;
+- runs the command watchdog every robot driver must run (docs/specification.md section 6, in
+  ``tgmp.RobotLink``): once commands have arrived, no fresh one within
+  ``safety.robot-command-timeout-s`` damps every motor with ``gains.damping-kd`` until one does;
 - acts as the operator: requests ``start`` once the runtime reports standing and sends the
   velocity command.
 
@@ -111,6 +114,10 @@ class Sim2SimResult:
     """The robot fell by the training environment's rule (``SimRobot.fallen``)."""
     last_mode: str
     """Last runtime mode seen on ``tgmp/runtime/status`` ("" when none arrived)."""
+    watchdog_trips: int = 0
+    """Times the command watchdog expired and the bridge damped the motors."""
+    watchdog_t: float | None = None
+    """Simulated time of the first watchdog trip, s (None when none)."""
     runtime_exit: int | None = None
     """Exit status of ``tgmp-runtime run`` (when started)."""
 
@@ -182,6 +189,10 @@ class SimRobot:
         """Holds a runtime command until the next one."""
         self._command = command
         self.mode = command["mode"]
+
+    def damp(self, kd: float) -> None:
+        """Damps every motor (``tau = -kd qdot``) until the next command, as on a watchdog trip."""
+        self.set_command({"mode": "damping", "kd": np.full(len(self.qpos_adr), kd)})
 
     def step(self) -> None:
         """Evaluates the PD on the held command and advances the physics by one step."""
@@ -268,6 +279,8 @@ def simulate(cfg: Sim2SimConfig, link: tgmp.RobotLink) -> Sim2SimResult:
     commands = states = clouds = 0
     first_command_t: float | None = None
     last_mode = ""
+    watchdog_trips = 0
+    watchdog_t: float | None = None
     fell = False
     wall0 = time.monotonic()
     for k in range(steps):
@@ -278,6 +291,12 @@ def simulate(cfg: Sim2SimConfig, link: tgmp.RobotLink) -> Sim2SimResult:
             commands += 1
             if first_command_t is None:
                 first_command_t = t
+        elif link.command_expired() and robot.mode != "damping":
+            robot.damp(link.damping_kd)
+            watchdog_trips += 1
+            if watchdog_t is None:
+                watchdog_t = t
+            logger.warning("no fresh command for %.2f s at t = %.2f s: damping", link.command_timeout_s, t)
         status = link.receive_status()
         if status is not None:
             last_mode = status["mode"]
@@ -310,6 +329,8 @@ def simulate(cfg: Sim2SimConfig, link: tgmp.RobotLink) -> Sim2SimResult:
         distance=robot.progress(),
         fell=fell,
         last_mode=last_mode,
+        watchdog_trips=watchdog_trips,
+        watchdog_t=watchdog_t,
     )
 
 

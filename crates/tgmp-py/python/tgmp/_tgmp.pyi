@@ -523,6 +523,14 @@ class RobotLink:
     def send_operator(self, time_ns: int, velocity: ArrayF, request: str = "none") -> None:
         """Publishes tgmp/operator/command; request is one of none, start, stop, damp."""
     def receive_command(self) -> dict[str, Any] | None:
-        """The newest tgmp/robot/command since the last call (q_target, kp, kd, ..., mode), or None."""
+        """The newest fresh tgmp/robot/command since the last call (q_target, kp, kd, ..., mode), or None."""
+    def command_expired(self) -> bool:
+        """The command watchdog: a command arrived but no fresh one within command_timeout_s; damp."""
+    @property
+    def command_timeout_s(self) -> float:
+        """safety.robot-command-timeout-s of the config."""
+    @property
+    def damping_kd(self) -> float:
+        """gains.damping-kd of the config: the damping the driver applies when the watchdog expires."""
     def receive_status(self) -> dict[str, Any] | None:
         """The newest tgmp/runtime/status since the last call, or None."""
