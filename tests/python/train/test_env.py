@@ -39,7 +39,12 @@ def test_random_actions_give_finite_observations_of_the_contract_shapes(kind: st
             assert torch.isfinite(getattr(obs, name)).all(), name
         assert torch.isfinite(reward).all()
         assert torch.isfinite(info["expert_state_next"]).all()
-        resets += int((terminated | truncated).sum())
+        done = (terminated | truncated).numpy()
+        resets += int(done.sum())
+        # Each foot's time in its mode runs while it stays there and restarts when it changes.
+        contact = env.foot_contact[~done]
+        assert ((env.feet_contact_time[~done] > 0) == contact).all()
+        assert ((env.feet_air_time[~done] > 0) == ~contact).all()
     for name, shape in shapes.items():
         value = getattr(obs, name)
         assert value.shape == shape and value.dtype == torch.float32, name

@@ -66,6 +66,10 @@ def constructed_state() -> StepState:
         d_sole=np.array([[0.07, 0.5], [0.0, 0.0]]),
         # Robot 0's left foot lands after 0.5 s in the air; robot 1's after 0.6 s, but standing.
         touchdown_air_time=np.array([[0.5, 0.0], [0.6, 0.0]]),
+        # Robot 0 stands on its left foot (0.3 s) with the right in the air (0.25 s); robot 1's
+        # feet are both in the air.
+        feet_air_time=np.array([[0.0, 0.25], [0.6, 0.1]]),
+        feet_contact_time=np.array([[0.3, 0.0], [0.0, 0.0]]),
         non_foot_contact=np.array([False, True]),
         terminated=np.array([False, True]),
     )
@@ -101,6 +105,8 @@ EXPECTED_ROBOT0 = {
     "foothold_sole": -0.05,
     # one touchdown after 0.5 s, target 0.4 s, command |(1.0, -0.1)| > 0.1
     "feet_air_time": 0.5 - 0.4,
+    # single stance: min(0.3 in contact, 0.25 in the air) below the 0.4 s cap, moving
+    "single_stance": 0.25,
     # upright
     "orientation": 0.0,
 }
@@ -122,7 +128,20 @@ def test_terms_at_rest() -> None:
     assert all(value[k] == 0.0 for k in ("joint_vel", "joint_torque", "feet_slide", "contact_force"))
     # A zero command asks for no steps; a 1.2 rad tilt costs sin(1.2)^2.
     assert value["feet_air_time"] == 0.0
+    assert value["single_stance"] == 0.0
     assert value["orientation"] == pytest.approx(math.sin(1.2) ** 2)
+
+
+def test_single_stance_is_capped_and_needs_exactly_one_foot_down() -> None:
+    s = constructed_state()
+    long = dataclasses.replace(
+        s, feet_air_time=s.feet_air_time * 4, feet_contact_time=s.feet_contact_time * 4
+    )
+    assert REWARD_TERMS["single_stance"](long, CFG)[0] == CFG.air_time_target
+    both = dataclasses.replace(s, foot_contact=np.array([[True, True], [False, False]]))
+    assert REWARD_TERMS["single_stance"](both, CFG)[0] == 0.0
+    still = dataclasses.replace(s, command=np.zeros((2, 3)))
+    assert REWARD_TERMS["single_stance"](still, CFG)[0] == 0.0
 
 
 def test_every_term_has_a_weight() -> None:
@@ -171,6 +190,7 @@ def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
     }
     # The opt-in terms are off by default: the paper's table is the default total.
     assert RewardTermWeights().feet_air_time == 0.0 and RewardTermWeights().orientation == 0.0
+    assert RewardTermWeights().single_stance == 0.0
     expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
     assert total[0] == pytest.approx(expected, rel=1e-12)
     assert terms["termination"][1] == pytest.approx(-200.0 * dt)

@@ -291,6 +291,11 @@ class RewardTermWeights:
     feet_air_time: float = term(0.0, "reg")
     """Opt-in, not in the paper: sum_feet (t_air - air_time_target) * 1[touchdown], while the
     commanded planar speed exceeds `moving_command` (legged_gym's stepping term; 0 = off)."""
+    single_stance: float = term(0.0, "reg")
+    """Opt-in, not in the paper: min over feet of the time in the current contact mode, capped at
+    `air_time_target`, while exactly one foot is in contact and the command moves (Isaac Lab's
+    biped air-time term: positive from a step's start, where `feet_air_time` is negative until
+    a step lasts `air_time_target`; 0 = off)."""
     orientation: float = term(0.0, "reg")
     """Opt-in, not in the paper: |g_xy|^2 of the projected gravity (0 = off)."""
 

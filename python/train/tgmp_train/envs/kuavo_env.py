@@ -149,6 +149,7 @@ class KuavoEnv:
         self.pushes = PushSchedule(cfg.domain_rand, n, self.rng)
         self.feet_air_time = np.zeros((n, 2))
         self.touchdown_air_time = np.zeros((n, 2))
+        self.feet_contact_time = np.zeros((n, 2))
         self.episode_sums: dict[str, np.ndarray] = {}
         self.outcomes: list[tuple[str, int]] = []
 
@@ -430,6 +431,8 @@ class KuavoEnv:
             touchdown = self.foot_contact & (self.feet_air_time > self.dt)
             self.touchdown_air_time = np.where(touchdown, self.feet_air_time, 0.0)
             self.feet_air_time[self.foot_contact] = 0.0
+            self.feet_contact_time += self.dt
+            self.feet_contact_time[~self.foot_contact] = 0.0
 
     def _geometry(self) -> None:
         """One tgmp batch call each: downward rays, height scan, foothold distances."""
@@ -470,6 +473,8 @@ class KuavoEnv:
             d_toe=self.d_toe,
             d_sole=self.d_sole,
             touchdown_air_time=self.touchdown_air_time,
+            feet_air_time=self.feet_air_time,
+            feet_contact_time=self.feet_contact_time,
             non_foot_contact=self.non_foot_contact,
             terminated=terminated,
         )
@@ -510,6 +515,7 @@ class KuavoEnv:
         self._clear_actions(ids)
         self.feet_air_time[ids] = 0.0
         self.touchdown_air_time[ids] = 0.0
+        self.feet_contact_time[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
         self.command_generator.resample(ids, self.grid.tiles.traversal[self.tile[ids]])

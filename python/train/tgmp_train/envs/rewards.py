@@ -45,6 +45,8 @@ class StepState:
         d_sole: (N, 2) largest sole-to-terrain distance of each foot, m.
         touchdown_air_time: (N, 2) for a foot that touched down in this step, the time it was in
             the air before, s; 0 for every other foot.
+        feet_air_time: (N, 2) how long each foot has been in the air, s (0 in contact).
+        feet_contact_time: (N, 2) how long each foot has been in contact, s (0 in the air).
         non_foot_contact: (N,) whether a non-foot body touched the terrain during the step.
         terminated: (N,) reset by a termination (not a time-out).
     """
@@ -68,6 +70,8 @@ class StepState:
     d_toe: np.ndarray
     d_sole: np.ndarray
     touchdown_air_time: np.ndarray
+    feet_air_time: np.ndarray
+    feet_contact_time: np.ndarray
     non_foot_contact: np.ndarray
     terminated: np.ndarray
 
@@ -169,6 +173,17 @@ def reward_feet_air_time(s: StepState, cfg: RewardConfig) -> np.ndarray:
     return steps * moving
 
 
+def reward_single_stance(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """min(min_feet t_mode, target) * 1[one foot in contact], while the planar command exceeds
+    `moving_command`, s: t_mode is a foot's time in its current mode (contact or air), so the
+    term grows from the first moment of a step and double support or a hop earn nothing (Isaac
+    Lab's biped air-time term)."""
+    in_mode = np.where(s.foot_contact, s.feet_contact_time, s.feet_air_time)
+    single = np.sum(s.foot_contact, axis=1) == 1
+    moving = np.linalg.norm(s.command[:, :2], axis=1) > cfg.moving_command
+    return np.minimum(np.min(in_mode, axis=1), cfg.air_time_target) * single * moving
+
+
 def reward_orientation(s: StepState, cfg: RewardConfig) -> np.ndarray:
     """|g_xy|^2: the squared tilt of the base, from the projected gravity."""
     return np.sum(s.projected_gravity[:, :2] ** 2, axis=1)
@@ -191,6 +206,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "foothold_toe": reward_foothold_toe,
     "foothold_sole": reward_foothold_sole,
     "feet_air_time": reward_feet_air_time,
+    "single_stance": reward_single_stance,
     "orientation": reward_orientation,
 }
 
