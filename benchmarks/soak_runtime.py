@@ -36,6 +36,7 @@ import time
 
 import numpy as np
 from mcap.reader import make_reader
+from tgmp_train.sim2sim import services_toml
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BUNDLE = ROOT / "assets" / "sim2sim"
@@ -46,22 +47,11 @@ WARMUP_S = 60.0
 def _config(out: pathlib.Path) -> pathlib.Path:
     """The bundled sim2sim config on services of this run, walking without an operator."""
     prefix = f"tgmp-soak/{os.getpid()}"
-    services = "\n".join(
-        f'{key} = "{prefix}/{name}"'
-        for key, name in [
-            ("robot-state", "robot/state"),
-            ("robot-command", "robot/command"),
-            ("points", "perception/points"),
-            ("elevation", "perception/elevation"),
-            ("operator", "operator/command"),
-            ("status", "runtime/status"),
-        ]
-    )
     config = out / "soak.toml"
     config.write_text(
         f'robot-urdf = "{URDF}"\npolicy = "{BUNDLE / "policy.onnx"}"\n'
         "[gains]\nstand-duration-s = 2.0\nauto-walk = true\n"
-        f'[log]\npath = "{out / "soak.mcap"}"\n[services]\n{services}\n'
+        f'[log]\npath = "{out / "soak.mcap"}"\n{services_toml(prefix)}'
     )
     return config
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from tgmp_train.sim2sim import services_toml
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "crates" / "tgmp-runtime" / "tests" / "make_test_policy.py"
@@ -51,20 +52,9 @@ def runtime_setup(tmp_path: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
         [sys.executable, SCRIPT, "--contract", tmp_path / "contract.json", "--out", policy], check=True
     )
     prefix = f"tgmp-pytest/{os.getpid()}/{tmp_path.name}"
-    services = "\n".join(
-        f'{key} = "{prefix}/{name}"'
-        for key, name in [
-            ("robot-state", "robot/state"),
-            ("robot-command", "robot/command"),
-            ("points", "perception/points"),
-            ("elevation", "perception/elevation"),
-            ("operator", "operator/command"),
-            ("status", "runtime/status"),
-        ]
-    )
     config = tmp_path / "runtime.toml"
     config.write_text(
         f'robot-urdf = "{URDF}"\npolicy = "{policy}"\n'
-        f"[gains]\nauto-walk = true\nstand-duration-s = 0.3\n[services]\n{services}\n"
+        f"[gains]\nauto-walk = true\nstand-duration-s = 0.3\n{services_toml(prefix)}"
     )
     return bins, config

@@ -60,6 +60,23 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 WIRE_JOINTS: tuple[str, ...] = (*POLICY_JOINTS, *HEAD_JOINTS)
 
 
+#: The runtime config's ``[services]`` keys and the default names below ``tgmp/``.
+SERVICES: tuple[tuple[str, str], ...] = (
+    ("robot-state", "robot/state"),
+    ("robot-command", "robot/command"),
+    ("points", "perception/points"),
+    ("elevation", "perception/elevation"),
+    ("operator", "operator/command"),
+    ("status", "runtime/status"),
+)
+
+
+def services_toml(prefix: str) -> str:
+    """A runtime config's ``[services]`` table with every service below ``prefix`` instead of
+    ``tgmp``: processes of one run (a test, a benchmark) then meet only each other."""
+    return "[services]\n" + "\n".join(f'{key} = "{prefix}/{name}"' for key, name in SERVICES) + "\n"
+
+
 @dataclass
 class Sim2SimConfig:
     """One sim2sim run."""
