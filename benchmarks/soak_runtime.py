@@ -69,6 +69,8 @@ def _rss_mib(pid: int) -> float | None:
 def _parse_runtime(stdout: str) -> dict:
     """The figures of `tgmp-runtime run`'s exit summary."""
     out: dict = {}
+    inference = re.search(r"tgmp-runtime: inference (.+)", stdout)
+    out["inference"] = inference.group(1).strip() if inference else None
     summary = re.search(
         r"(\d+) ticks, (\d+) commands, final mode (\w+), faults seen \[(.*?)\], (\d+) deadline misses, "
         r"max tick ([\d.]+) us",
@@ -209,6 +211,7 @@ def main() -> None:
         f"ticks {rt['ticks']}, commands {rt['commands']}, final mode {rt['final_mode']}, "
         f"faults {rt['faults_seen']}"
     )
+    print(f"inference: {rt['inference']}")
     print(f"deadline misses {rt['deadline_misses']} (of {rt['ticks']} ticks)")
     print(
         f"tick p50 {tick.get('p50_us', float('nan')):.1f} us, p99 {tick.get('p99_us', float('nan')):.1f} us, "

@@ -12,17 +12,23 @@
 //! native lowering alone runs on the mutated graph (without tract vetting it first) and the
 //! plan it accepts runs once.
 //!
-//! `cargo test` runs a short corpus; a long run raises the case count:
+//! `cargo test` runs a short corpus; a long run raises the case count (sized for about 10
+//! minutes each from a measured run: 300,000 config cases took 42 s, 300,000 contract cases 44 s,
+//! 12,000 policy-byte cases 37 s, 12,000 policy-graph cases 49 s, 100,000 lowering cases 270 s,
+//! 40,000 robot-limits cases 71 s, on one core of a 2-core AMD EPYC with a training run on the other):
 //!
 //! ```text
-//! PROPTEST_CASES=40000 cargo test -p tgmp-runtime --test fuzz_inputs config -- --nocapture
-//! PROPTEST_CASES=40000 cargo test -p tgmp-runtime --test fuzz_inputs contract -- --nocapture
-//! PROPTEST_CASES=40000 cargo test -p tgmp-runtime --test fuzz_inputs robot_limits -- --nocapture
-//! PROPTEST_CASES=1500 cargo test -p tgmp-runtime --test fuzz_inputs policy -- --nocapture
-//! PROPTEST_CASES=20000 cargo test -p tgmp-runtime --test fuzz_inputs lowering -- --nocapture
+//! PROPTEST_CASES=4000000 cargo test -p tgmp-runtime --test fuzz_inputs config -- --nocapture
+//! PROPTEST_CASES=4000000 cargo test -p tgmp-runtime --test fuzz_inputs contract -- --nocapture
+//! PROPTEST_CASES=340000 cargo test -p tgmp-runtime --test fuzz_inputs robot_limits -- --nocapture
+//! PROPTEST_CASES=190000 cargo test -p tgmp-runtime --test fuzz_inputs policy_loader_survives_mutations -- --nocapture
+//! PROPTEST_CASES=150000 cargo test -p tgmp-runtime --test fuzz_inputs policy_loader_survives_graph -- --nocapture
+//! PROPTEST_CASES=220000 cargo test -p tgmp-runtime --test fuzz_inputs lowering -- --nocapture
 //! ```
 //!
-//! (each about 10 minutes on one core; a test prints the cases run and their time).
+//! (a test prints the cases run, their time, the slowest case and the allocation peak). tract
+//! panics on many malformed graphs (the default hook prints each); the loader turns them into
+//! errors, so those lines are expected.
 
 #[path = "../../tgmp-core/tests/fuzz/mod.rs"]
 mod fuzz;

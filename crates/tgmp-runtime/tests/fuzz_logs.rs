@@ -4,15 +4,18 @@
 //! replay's reading of a log (its run metadata, the logged config and every logged input and
 //! tick record), and the JSON decoder of each message type. Each returns its value or a typed
 //! error, never panics, hangs or allocates without bound. The mutations are those of
-//! [`fuzz`]; `cargo test` runs a short corpus, and a long run raises the case count:
+//! [`fuzz`]; `cargo test` runs a short corpus, and a long run raises the case count (sized for
+//! about 10 minutes each from a measured run: 50,000 mcap cases took 216 s, 22,000 replay cases
+//! 506 s, 300,000 cases of each of the six message types 44-49 s, on one core of a 2-core AMD
+//! EPYC with a training run on the other):
 //!
 //! ```text
-//! PROPTEST_CASES=10000 cargo test -p tgmp-runtime --test fuzz_logs mcap -- --nocapture
-//! PROPTEST_CASES=10000 cargo test -p tgmp-runtime --test fuzz_logs replay -- --nocapture
-//! PROPTEST_CASES=100000 cargo test -p tgmp-runtime --test fuzz_logs json -- --nocapture
+//! PROPTEST_CASES=140000 cargo test -p tgmp-runtime --test fuzz_logs mcap -- --nocapture
+//! PROPTEST_CASES=26000 cargo test -p tgmp-runtime --test fuzz_logs replay -- --nocapture
+//! PROPTEST_CASES=650000 cargo test -p tgmp-runtime --test fuzz_logs json -- --nocapture
 //! ```
 //!
-//! (each about 10 minutes on one core; a test prints the cases run and their time).
+//! (a test prints the cases run, their time, the slowest case and the allocation peak).
 
 #[path = "../../tgmp-core/tests/fuzz/mod.rs"]
 mod fuzz;
