@@ -77,6 +77,19 @@ def test_zero_action_at_q0_stands_for_two_seconds_with_stiff_legs() -> None:
     env.close()
 
 
+def test_feet_flat_on_flat_ground_pay_no_foothold_penalty() -> None:
+    """Standing on flat ground, both soles touch it and no toe ray sees an edge close ahead."""
+    env = stiff_standing_env()
+    for _ in range(50):
+        _, _, _, _, info = env.step(torch.zeros(2, 26))
+    assert env.foot_contact.all()
+    assert np.all(env.d_sole < env.cfg.rewards.sole_threshold)
+    assert np.all(env.d_toe > env.cfg.rewards.toe_threshold)
+    assert info["log"]["reward/foothold_toe"] == 0.0
+    assert info["log"]["reward/foothold_sole"] == 0.0
+    env.close()
+
+
 def test_zero_action_on_the_deployed_gains_does_not_stand() -> None:
     """The deployed gains cannot hold the robot by PD alone: it falls without a policy."""
     env = KuavoEnv(small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False)))

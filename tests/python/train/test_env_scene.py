@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+import tgmp
 from tgmp_train.envs.config import POLICY_JOINTS, RobotConfig, SimConfig
 from tgmp_train.envs.scene import ROBOT_PREFIX, SceneError, build_scene
 
@@ -72,6 +73,33 @@ def test_foot_contact_sensors_see_the_weight(scene) -> None:
     weight = model.body_subtreemass[layout.base_body] * 9.81
     assert np.all(feet[:, 0] > 0) and robot[0] == feet[:, 0].sum()  # only the feet touch
     assert np.linalg.norm(feet[:, 1:].sum(axis=0)) == pytest.approx(weight, rel=0.05)
+
+
+def test_foot_pose_sensors_give_the_link_frame_the_foothold_geometry_is_in(scene) -> None:
+    cfg, model, layout = scene
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(3)
+    data.qpos[layout.qpos_root : layout.qpos_root + 3] = [0.3, -0.2, 1.1]
+    quat = rng.normal(size=4)
+    data.qpos[layout.qpos_root + 3 : layout.qpos_root + 7] = quat / np.linalg.norm(quat)
+    data.qpos[layout.qpos_joints] = np.asarray(cfg.q0) + rng.uniform(-0.3, 0.3, 26)
+    mujoco.mj_forward(model, data)
+    pos = data.sensordata[layout.sensor_foot_pos].reshape(2, 3)
+    quat = data.sensordata[layout.sensor_foot_quat].reshape(2, 4)
+    np.testing.assert_allclose(pos, data.xpos[layout.foot_bodies], atol=1e-12)
+    np.testing.assert_allclose(np.abs(np.sum(quat * data.xquat[layout.foot_bodies], axis=1)), 1.0, atol=1e-12)
+    # The sole sample points of tgmp's foot geometry, placed with these poses, lie on the bottom
+    # face of MuJoCo's foot collision box: the foothold terms measure the foot the physics touches with.
+    sole = np.asarray(tgmp.FootGeometry.kuavo().sole_points)
+    for foot, body in enumerate(layout.foot_bodies):
+        (box,) = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body]
+        rot = data.xmat[body].reshape(3, 3)
+        points = pos[foot] + sole @ rot.T
+        local = (points - data.geom_xpos[box]) @ data.geom_xmat[box].reshape(3, 3)
+        half = model.geom_size[box]
+        np.testing.assert_allclose(local[:, 2], -half[2], atol=1e-6)
+        assert np.all(np.abs(local[:, :2]) <= half[:2] + 1e-6)
+        np.testing.assert_allclose(np.ptp(local[:, :2], axis=0), 2 * half[:2], atol=1e-6)
 
 
 def test_bad_config_is_rejected(scene) -> None:
