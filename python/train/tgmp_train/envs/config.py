@@ -345,6 +345,37 @@ class TerminationConfig:
 
 
 @dataclass
+class ReferenceInitConfig:
+    """Reference state initialisation (opt-in, off by default; not in the paper's method): a share of
+    the training resets starts the robot in a frame of robot motions instead of at rest at q0 (see
+    `tgmp_train.envs.reference_init`). Evaluation starts are never affected."""
+
+    motions: tuple[Path, ...] = ()
+    """Robot motion files (GMR ``.pkl`` from ``tgmp-train retarget``, or Leju ``.csv``)."""
+    fraction: float = 0.0
+    """Probability that a training reset starts from a motion frame, in [0, 1] (0: off)."""
+    min_speed: float = 0.25
+    """Only frames whose base moves at least this fast horizontally are start states, m/s (0: all
+    frames; the default keeps the walking and drops the standing of start-walk-stop clips)."""
+    max_joint_vel: float = 10.0
+    """A frame is kept only if no joint moves faster than this towards either neighbouring frame, rad/s
+    (drops retargeting glitches)."""
+    max_ang_vel: float = 3.0
+    """A frame is kept only if the base turns no faster than this towards either neighbouring frame,
+    rad/s."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.fraction <= 1.0:
+            raise ValueError(f"ReferenceInitConfig.fraction must lie in [0, 1], got {self.fraction}")
+        if self.fraction > 0.0 and not self.motions:
+            raise ValueError("ReferenceInitConfig.fraction > 0 needs ReferenceInitConfig.motions")
+        for name in ("min_speed", "max_joint_vel", "max_ang_vel"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"ReferenceInitConfig.{name} must be >= 0, got {getattr(self, name)}")
+        self.motions = tuple(Path(p) for p in self.motions)
+
+
+@dataclass
 class EvalConfig:
     """The paper's success-rate protocol: cross an 8 m x 8 m tile within a time limit."""
 
@@ -418,6 +449,8 @@ class EnvConfig:
     """Reward weights and parameters."""
     termination: TerminationConfig = field(default_factory=TerminationConfig)
     """Terminations."""
+    reference_init: ReferenceInitConfig = field(default_factory=ReferenceInitConfig)
+    """Reference state initialisation of training resets (off by default)."""
     evaluation: EvalConfig = field(default_factory=EvalConfig)
     """Success-rate protocol (used when the environment is built with `evaluation=True`)."""
 

@@ -26,6 +26,7 @@ import numpy as np
 import tgmp
 import torch
 
+from tgmp_train.data.robot import RobotSpec
 from tgmp_train.envs.backend import MujocoRolloutBackend, PhysicsBackend
 from tgmp_train.envs.commands import CommandGenerator
 from tgmp_train.envs.config import HEAD_JOINTS, NUM_ACTIONS, POLICY_JOINTS, EnvConfig
@@ -42,6 +43,7 @@ from tgmp_train.envs.observations import (
 )
 from tgmp_train.envs.pushes import PushSchedule
 from tgmp_train.envs.randomization import make_variants
+from tgmp_train.envs.reference_init import ReferenceFrames, sole_points_world
 from tgmp_train.envs.rewards import StepState, compute_rewards
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
@@ -116,6 +118,12 @@ class KuavoEnv:
         self.scanner = tgmp.HeightScanner()
         self.observation = ObservationPath(self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64))
         self._terrain_floor = self.grid.terrain.bounds[0][2]
+        self._sole_points = np.asarray(tgmp.FootGeometry.kuavo().sole_points, dtype=np.float64)
+        ri = cfg.reference_init
+        self.reference: ReferenceFrames | None = None
+        if ri.fraction > 0.0 and not self.evaluation:
+            spec = RobotSpec.from_urdf(cfg.robot.urdf)
+            self.reference = ReferenceFrames.load(ri.motions, spec, ri)
 
     def _init_buffers(self) -> None:
         n, cfg = self.num_envs, self.cfg
@@ -501,12 +509,16 @@ class KuavoEnv:
         qpos[:, r + 6] = np.sin(heading / 2.0)
         qpos[:, self.layout.qpos_joints] = q
         qpos[:, self._head_qpos] = self._head_target
-        self.backend.set_state(ids, qpos, np.zeros((k, self.model.nv)))
+        qvel = np.zeros((k, self.model.nv))
+        moving = self._reference_starts(qpos, qvel, heading)
+        self.backend.set_state(ids, qpos, qvel)
         self.spawn_xy[ids] = start[:, :2]
         variants = self.rng.integers(0, len(self.variants.models), size=k)
         self.variant[ids] = variants
         self.backend.set_variants(ids, variants)
         self.backend.forward(ids, self._hold_ctrl(self.q0, k))
+        if moving.size:
+            self._lower_onto_ground(ids[moving], qpos[moving], qvel[moving])
         dr = cfg.domain_rand
         if dr.enabled:
             lo, hi = dr.action_delay_steps
@@ -520,6 +532,41 @@ class KuavoEnv:
         self.episode_steps[ids] = 0
         self.command_generator.resample(ids, self.grid.tiles.traversal[self.tile[ids]])
         self.observation.restart(ids)
+
+    def _reference_starts(self, qpos: np.ndarray, qvel: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Overwrites a `ReferenceInitConfig.fraction` share of reset states (K rows of ``qpos``,
+        ``qvel``, facing ``heading``) with random motion frames, in place; returns their row indices.
+        The base height is set afterwards, by `_lower_onto_ground`."""
+        if self.reference is None:
+            return np.zeros(0, dtype=np.int64)
+        rows = np.flatnonzero(self.rng.random(heading.size) < self.cfg.reference_init.fraction)
+        frames = self.rng.integers(0, self.reference.num_frames, size=rows.size)
+        quat, lin_vel, ang_vel = self.reference.place(frames, heading[rows])
+        lay = self.layout
+        qpos[rows, lay.qpos_root + 3 : lay.qpos_root + 7] = quat
+        qpos[rows[:, None], lay.qpos_joints] = self.reference.q[frames]
+        qvel[rows, lay.qvel_root : lay.qvel_root + 3] = lin_vel
+        qvel[rows, lay.qvel_root + 3 : lay.qvel_root + 6] = ang_vel
+        qvel[rows[:, None], lay.qvel_joints] = self.reference.qd[frames]
+        return rows
+
+    def _lower_onto_ground(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Moves robots ``ids`` (already forwarded at ``qpos``, ``qvel``) up or down so the lowest
+        sole sample point of their feet is `RobotConfig.spawn_clearance` above the ground."""
+        last = self.backend.sensordata[ids, -1]
+        lay, k = self.layout, ids.size
+        points = sole_points_world(
+            last[:, lay.sensor_foot_pos].reshape(k, 2, 3),
+            last[:, lay.sensor_foot_quat].reshape(k, 2, 4),
+            self._sole_points,
+        )
+        ground = ground_below(self.grid.terrain, points.reshape(-1, 3)).reshape(k, -1)
+        # Points over a gap see no ground (+inf gap); start platforms always have ground under a foot.
+        gap = np.min(points[:, :, 2] - ground, axis=1)
+        gap = np.where(np.isfinite(gap), gap, self.cfg.robot.spawn_clearance)
+        qpos[:, lay.qpos_root + 2] += self.cfg.robot.spawn_clearance - gap
+        self.backend.set_state(ids, qpos, qvel)
+        self.backend.forward(ids, self._hold_ctrl(self.q0, k))
 
     def _update_curriculum(self, ids: np.ndarray) -> None:
         self.row[ids] = next_rows(

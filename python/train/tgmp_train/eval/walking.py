@@ -127,6 +127,7 @@ def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
     env.domain_rand.push_interval = 0.0
     env.commands.resample_time = 1e9
     env.termination.episode_length = cfg.duration + 1.0
+    env.reference_init.fraction = 0.0
     return env
 
 
