@@ -112,12 +112,16 @@ def walk_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def reference_env(walk_file: Path, fraction: float, num_envs: int = 8, evaluation: bool = False) -> KuavoEnv:
+def reference_env(
+    walk_file: Path, fraction: float, num_envs: int = 8, evaluation: bool = False, match_command: bool = False
+) -> KuavoEnv:
     cfg = EnvConfig(
         num_envs=num_envs,
         terrain=TerrainConfig(kinds=("flat", "stairs_up")),
         domain_rand=DomainRandConfig(enabled=False),
-        reference_init=ReferenceInitConfig(motions=(walk_file,), fraction=fraction),
+        reference_init=ReferenceInitConfig(
+            motions=(walk_file,), fraction=fraction, match_command=match_command
+        ),
     )
     cfg.sim.nthread = 1
     return KuavoEnv(cfg, evaluation=evaluation)
@@ -162,3 +166,21 @@ def test_the_fraction_of_reference_resets_and_evaluation_starts(walk_file: Path)
     assert evaluation.reference is None
     assert np.all(evaluation.qd == 0.0)
     evaluation.close()
+
+
+def test_robots_started_mid_stride_on_flat_tiles_are_commanded_to_walk_on(walk_file: Path) -> None:
+    drawn = reference_env(walk_file, fraction=1.0, num_envs=16)
+    matched = reference_env(walk_file, fraction=1.0, num_envs=16, match_command=True)
+    np.testing.assert_allclose(matched.q, drawn.q)  # the same draws, the same frames
+    traversal = matched.grid.tiles.traversal[matched.tile]
+    assert traversal.any() and not traversal.all()
+    # The frame's forward speed (0.6 m/s less the central difference's chord), nothing else.
+    flat = ~traversal
+    np.testing.assert_allclose(matched.commands[flat, 0], matched.base_lin_vel[flat, 0], atol=0.01)
+    np.testing.assert_allclose(matched.commands[~traversal, 0], SPEED, atol=0.01)
+    np.testing.assert_allclose(matched.commands[~traversal, 1:], 0.0)
+    # Traversal tiles keep their forward-speed command with heading hold.
+    np.testing.assert_allclose(matched.commands[traversal], drawn.commands[traversal])
+    assert not np.allclose(drawn.commands[~traversal], matched.commands[~traversal])
+    drawn.close()
+    matched.close()

@@ -363,6 +363,11 @@ class ReferenceInitConfig:
     max_ang_vel: float = 3.0
     """A frame is kept only if the base turns no faster than this towards either neighbouring frame,
     rad/s."""
+    match_command: bool = False
+    """A robot started from a frame on a flat tile is commanded to walk on: forward at the frame's
+    forward speed (clipped to `CommandConfig.lin_vel_x`), no lateral or yaw command, until its next
+    resampling. Off, it keeps the command drawn for it, which half the time asks it to brake or
+    turn back."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.fraction <= 1.0:

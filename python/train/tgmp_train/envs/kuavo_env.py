@@ -510,7 +510,7 @@ class KuavoEnv:
         qpos[:, self.layout.qpos_joints] = q
         qpos[:, self._head_qpos] = self._head_target
         qvel = np.zeros((k, self.model.nv))
-        moving = self._reference_starts(qpos, qvel, heading)
+        moving, frames = self._reference_starts(qpos, qvel, heading)
         self.backend.set_state(ids, qpos, qvel)
         self.spawn_xy[ids] = start[:, :2]
         variants = self.rng.integers(0, len(self.variants.models), size=k)
@@ -530,15 +530,23 @@ class KuavoEnv:
         self.feet_contact_time[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
-        self.command_generator.resample(ids, self.grid.tiles.traversal[self.tile[ids]])
+        traversal = self.grid.tiles.traversal[self.tile[ids]]
+        self.command_generator.resample(ids, traversal)
+        if self.reference is not None and cfg.reference_init.match_command:
+            flat = ~traversal[moving]
+            forward = self.reference.lin_vel[frames[flat], 0]
+            self.commands[ids[moving[flat]]] = 0.0
+            self.commands[ids[moving[flat]], 0] = np.clip(forward, *cfg.commands.lin_vel_x)
         self.observation.restart(ids)
 
-    def _reference_starts(self, qpos: np.ndarray, qvel: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    def _reference_starts(
+        self, qpos: np.ndarray, qvel: np.ndarray, heading: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Overwrites a `ReferenceInitConfig.fraction` share of reset states (K rows of ``qpos``,
-        ``qvel``, facing ``heading``) with random motion frames, in place; returns their row indices.
-        The base height is set afterwards, by `_lower_onto_ground`."""
+        ``qvel``, facing ``heading``) with random motion frames, in place; returns their row indices
+        and frame indices. The base height is set afterwards, by `_lower_onto_ground`."""
         if self.reference is None:
-            return np.zeros(0, dtype=np.int64)
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         rows = np.flatnonzero(self.rng.random(heading.size) < self.cfg.reference_init.fraction)
         frames = self.rng.integers(0, self.reference.num_frames, size=rows.size)
         quat, lin_vel, ang_vel = self.reference.place(frames, heading[rows])
@@ -548,7 +556,7 @@ class KuavoEnv:
         qvel[rows, lay.qvel_root : lay.qvel_root + 3] = lin_vel
         qvel[rows, lay.qvel_root + 3 : lay.qvel_root + 6] = ang_vel
         qvel[rows[:, None], lay.qvel_joints] = self.reference.qd[frames]
-        return rows
+        return rows, frames
 
     def _lower_onto_ground(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Moves robots ``ids`` (already forwarded at ``qpos``, ``qvel``) up or down so the lowest
