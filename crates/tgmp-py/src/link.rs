@@ -79,7 +79,6 @@ pub(crate) struct PyRobotLink {
     operator_seq: u64,
     cloud: Box<PointCloud>,
     watchdog: CommandWatchdog,
-    timeout_s: f64,
     damping_kd: f64,
     clock: Instant,
     // Declared last: ports are dropped before their node.
@@ -101,7 +100,6 @@ impl PyRobotLink {
             None => RuntimeConfig::default(),
         };
         let names: ServicesConfig = config.services;
-        let timeout_s = config.safety.robot_command_timeout_s;
         let node = services::passive_node(name).map_err(link_err)?;
         Ok(Self {
             state_pub: services::publisher(&node, &names.robot_state).map_err(link_err)?,
@@ -114,8 +112,7 @@ impl PyRobotLink {
             points_seq: 0,
             operator_seq: 0,
             cloud: PointCloud::zeroed_box(),
-            watchdog: CommandWatchdog::new(timeout_s),
-            timeout_s,
+            watchdog: CommandWatchdog::new(config.safety.robot_command_timeout_s),
             damping_kd: config.gains.damping_kd,
             clock: Instant::now(),
             _node: node,
@@ -281,7 +278,7 @@ impl PyRobotLink {
     /// The watchdog's timeout, s (`safety.robot-command-timeout-s` of the config).
     #[getter]
     fn command_timeout_s(&self) -> f64 {
-        self.timeout_s
+        self.watchdog.timeout_s()
     }
 
     /// The damping gain the driver applies when the watchdog expires (`gains.damping-kd`).

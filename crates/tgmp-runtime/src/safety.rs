@@ -59,8 +59,9 @@ pub fn damping_command(
 /// last fresh one) arrived within `safety.robot-command-timeout-s`; the driver then damps
 /// ([`damping_command`] with `gains.damping-kd`) until a fresh command arrives. Before the first
 /// command the motors stay passive, as the runtime commands them then.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandWatchdog {
+    timeout_s: f64,
     timeout_ns: u64,
     last: Option<(u64, u64)>,
 }
@@ -69,9 +70,15 @@ impl CommandWatchdog {
     /// A watchdog with the given timeout, s (`safety.robot-command-timeout-s`).
     pub fn new(timeout_s: f64) -> Self {
         Self {
+            timeout_s,
             timeout_ns: (timeout_s * 1e9) as u64,
             last: None,
         }
+    }
+
+    /// The timeout it was made with, s.
+    pub fn timeout_s(&self) -> f64 {
+        self.timeout_s
     }
 
     /// Takes a command received at `now_ns`; returns whether it is fresh (only fresh commands
