@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import tyro
@@ -66,19 +67,20 @@ def read_scalars(run_dir: Path, tags: tuple[str, ...]) -> dict[str, tuple[np.nda
     return out
 
 
-def plot(cfg: CurvesConfig) -> dict[str, tuple[float, float]]:
-    """Writes the PNG and returns the first and last smoothed value of every plotted scalar.
+def figure(cfg: CurvesConfig) -> tuple[Any, dict[str, tuple[float, float]]]:
+    """The figure of :func:`plot`, one panel per tag, and its summary.
 
-    Args:
-        cfg: The configuration.
+    Each run keeps one colour (``C<k>`` for the k-th run) in every panel, also in panels where an
+    earlier run lacks the tag.
 
     Returns:
-        ``{tag: (first, last)}``.
+        ``(figure, {f"{label}: {tag}": (first, last)})``: a matplotlib Figure (imported lazily).
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     labels = cfg.labels or tuple(d.name for d in cfg.run_dirs)
     if len(labels) != len(cfg.run_dirs):
@@ -89,20 +91,36 @@ def plot(cfg: CurvesConfig) -> dict[str, tuple[float, float]]:
     fig, axes = plt.subplots(1, cols, figsize=(4 * cols, 3.2), squeeze=False)
     summary = {}
     for ax, tag in zip(axes[0], tags, strict=False):
-        for label, run in zip(labels, runs, strict=True):
+        for k, (label, run) in enumerate(zip(labels, runs, strict=True)):
             if tag not in run:
                 continue
             steps, values = run[tag]
             width = max(1, min(cfg.smooth, len(values)))
             smooth = np.convolve(values, np.ones(width) / width, mode="valid")
-            (line,) = ax.plot(steps[width - 1 :], smooth, label=label)
-            ax.plot(steps, values, alpha=0.25, color=line.get_color())
+            ax.plot(steps[width - 1 :], smooth, label=label, color=f"C{k}")
+            ax.plot(steps, values, alpha=0.25, color=f"C{k}")
             summary[f"{label}: {tag}"] = (float(smooth[0]), float(smooth[-1]))
         ax.set_title(tag, fontsize=9)
         ax.set_xlabel("env steps")
     if len(runs) > 1:
-        axes[0][0].legend(fontsize=8)
+        handles = [Line2D([], [], color=f"C{k}", label=label) for k, label in enumerate(labels)]
+        axes[0][0].legend(handles=handles, fontsize=8)
     fig.tight_layout()
+    return fig, summary
+
+
+def plot(cfg: CurvesConfig) -> dict[str, tuple[float, float]]:
+    """Writes the PNG and returns the first and last smoothed value of every plotted scalar.
+
+    Args:
+        cfg: The configuration.
+
+    Returns:
+        ``{tag: (first, last)}``.
+    """
+    import matplotlib.pyplot as plt
+
+    fig, summary = figure(cfg)
     cfg.output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(cfg.output, dpi=110)
     plt.close(fig)
