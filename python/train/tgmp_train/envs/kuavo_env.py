@@ -122,8 +122,7 @@ class KuavoEnv:
         ri = cfg.reference_init
         self.reference: ReferenceFrames | None = None
         if ri.fraction > 0.0 and not self.evaluation:
-            spec = RobotSpec.from_urdf(cfg.robot.urdf)
-            self.reference = ReferenceFrames.load(ri.motions, spec, ri)
+            self.reference = ReferenceFrames.load(ri, RobotSpec.from_urdf(cfg.robot.urdf))
 
     def _init_buffers(self) -> None:
         n, cfg = self.num_envs, self.cfg

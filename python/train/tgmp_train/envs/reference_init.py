@@ -15,7 +15,6 @@ ground under it, whatever height the motion's base had.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -96,15 +95,15 @@ class ReferenceFrames:
         return cls(tilt, lin, ang, q, qd)
 
     @classmethod
-    def load(cls, paths: tuple[Path, ...], robot: RobotSpec, cfg: ReferenceInitConfig) -> ReferenceFrames:
-        """Reads robot motion files (`tgmp_train.data.loaders.load_motion`, clamped to the robot's
+    def load(cls, cfg: ReferenceInitConfig, robot: RobotSpec) -> ReferenceFrames:
+        """Reads ``cfg.motions`` (`tgmp_train.data.loaders.load_motion`, clamped to the robot's
         joint limits) and keeps their frames as :meth:`from_motions` does with ``cfg``'s limits.
 
         Raises:
             MotionError: A file cannot be read as a robot motion.
             ReferenceInitError: As :meth:`from_motions`.
         """
-        motions = [load_motion(Path(p), robot)[0] for p in paths]
+        motions = [load_motion(path, robot)[0] for path in cfg.motions]
         return cls.from_motions(motions, cfg.min_speed, cfg.max_joint_vel, cfg.max_ang_vel)
 
     def place(self, frames: np.ndarray, heading: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
