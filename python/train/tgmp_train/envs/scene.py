@@ -249,8 +249,8 @@ def _add_sensors(scene: mujoco.MjSpec, cfg: RobotConfig) -> None:
         site = body.add_site(name=ROBOT_PREFIX + link + "_sole", pos=list(cfg.sole_center))
         sites.append(site.name)
     frame_sensors = (
-        # XBODY: the link frame (MuJoCo's BODY is the inertial frame, here 4 cm off and pitched 90
-        # degrees from the link frame that `tgmp.foothold_distances` and `tgmp.FootGeometry` use).
+        # XBODY: the link frame (MuJoCo's BODY is the inertial frame, here 5.4 cm off and with x and
+        # z swapped, not the link frame that `tgmp.foothold_distances` and `tgmp.FootGeometry` use).
         (mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_XBODY, "pos"),
         (mujoco.mjtSensor.mjSENS_FRAMEQUAT, mujoco.mjtObj.mjOBJ_XBODY, "quat"),
         (mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtObj.mjOBJ_SITE, "sole_pos"),
