@@ -193,6 +193,27 @@ class TestFoothold:
         np.testing.assert_allclose(r_sole_b, r_sole)
         np.testing.assert_allclose(r_toe_b, r_toe)
 
+    def test_sole_points_in_the_world_match_scipy(self) -> None:
+        from scipy.spatial.transform import Rotation
+
+        foot = tgmp.FootGeometry.kuavo()
+        rng = np.random.default_rng(4)
+        pos = rng.normal(size=(5, 3))
+        quat = rng.normal(size=(5, 4))  # not normalised: the binding normalises
+        points = foot.sole_points_world(pos, quat)
+        expected = pos[:, None, :] + np.stack(
+            [Rotation.from_quat(q, scalar_first=True).apply(foot.sole_points) for q in quat]
+        )
+        assert points.shape == (5, foot.sole_points.shape[0], 3)
+        np.testing.assert_allclose(points, expected, atol=1e-12)
+        with pytest.raises(ValueError, match=r"foot_quat must have shape \(5, 4\)"):
+            foot.sole_points_world(pos, quat[:4])
+        with pytest.raises(ValueError, match="quaternion"):
+            foot.sole_points_world(pos, np.zeros((5, 4)))
+        pos[2, 1] = np.nan
+        with pytest.raises(ValueError, match="foot_pos"):
+            foot.sole_points_world(pos, quat)
+
     def test_bad_inputs(self) -> None:
         with pytest.raises(ValueError, match=r"foot_quat must have shape \(1, 4\)"):
             tgmp.foothold_distances(FLAT, np.zeros((1, 3)), np.zeros((1, 3)))

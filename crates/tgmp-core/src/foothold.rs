@@ -263,21 +263,7 @@ impl FootGeometry {
         let mut directions = Vec::with_capacity(n * per_foot);
         let lift = Vector3::new(0.0, 0.0, self.sole_lift);
         for (index, (p, q)) in foot_pos.iter().zip(foot_quat).enumerate() {
-            if p.iter().any(|v| !v.is_finite()) {
-                return Err(FootholdError::NonFinitePosition {
-                    index,
-                    position: *p,
-                });
-            }
-            let norm_sq = q.iter().map(|v| v * v).sum::<f64>();
-            if !norm_sq.is_finite() || norm_sq < 1e-24 {
-                return Err(FootholdError::InvalidQuaternion {
-                    index,
-                    quaternion: *q,
-                });
-            }
-            let rotation = UnitQuaternion::new_normalize(Quaternion::new(q[0], q[1], q[2], q[3]));
-            let position = Point3::from(*p);
+            let (position, rotation) = foot_pose(index, p, q)?;
             for o in &self.toe_origins {
                 let origin = position + rotation * Vector3::from(*o);
                 for d in &self.toe_directions {
@@ -311,6 +297,69 @@ impl FootGeometry {
         }
         Ok(())
     }
+
+    /// World positions of the sole sample points of feet at `foot_pos[n]` with orientations
+    /// `foot_quat[n]` (w, x, y, z; normalised here): `out[n * S + s]` is point `s` of foot `n`.
+    ///
+    /// # Errors
+    /// [`FootholdError::LengthMismatch`] (`out` must hold N x S points),
+    /// [`FootholdError::NonFinitePosition`] or [`FootholdError::InvalidQuaternion`], naming the
+    /// first bad foot.
+    pub fn sole_points_world(
+        &self,
+        foot_pos: &[[f64; 3]],
+        foot_quat: &[[f64; 4]],
+        out: &mut [[f64; 3]],
+    ) -> Result<(), FootholdError> {
+        let per_foot = self.sole_points.len();
+        for (what, expected, got) in [
+            ("foot_quat", foot_pos.len(), foot_quat.len()),
+            ("out", foot_pos.len() * per_foot, out.len()),
+        ] {
+            if got != expected {
+                return Err(FootholdError::LengthMismatch {
+                    what,
+                    expected,
+                    got,
+                });
+            }
+        }
+        for (index, ((p, q), points)) in foot_pos
+            .iter()
+            .zip(foot_quat)
+            .zip(out.chunks_exact_mut(per_foot))
+            .enumerate()
+        {
+            let (position, rotation) = foot_pose(index, p, q)?;
+            for (point, s) in points.iter_mut().zip(&self.sole_points) {
+                *point = (position + rotation * Vector3::from(*s)).into();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The checked pose of foot `index`: a finite position and a normalisable quaternion.
+fn foot_pose(
+    index: usize,
+    p: &[f64; 3],
+    q: &[f64; 4],
+) -> Result<(Point3<f64>, UnitQuaternion<f64>), FootholdError> {
+    if p.iter().any(|v| !v.is_finite()) {
+        return Err(FootholdError::NonFinitePosition {
+            index,
+            position: *p,
+        });
+    }
+    let norm_sq = q.iter().map(|v| v * v).sum::<f64>();
+    if !norm_sq.is_finite() || norm_sq < 1e-24 {
+        return Err(FootholdError::InvalidQuaternion {
+            index,
+            quaternion: *q,
+        });
+    }
+    let rotation = UnitQuaternion::new_normalize(Quaternion::new(q[0], q[1], q[2], q[3]));
+    Ok((Point3::from(*p), rotation))
 }
 
 impl Default for FootGeometry {
@@ -334,6 +383,50 @@ pub fn reward_sole(d_sole: f64, threshold: f64, contact: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn sole_points_in_the_world_are_the_foot_frame_points_moved_with_the_foot() {
+        let g = FootGeometry::kuavo();
+        let s = g.sole_points().len();
+        // A quarter turn about z: foot x -> world y, foot y -> world -x.
+        let (c, h) = (
+            std::f64::consts::FRAC_PI_4.cos(),
+            std::f64::consts::FRAC_PI_4.sin(),
+        );
+        let mut out = vec![[0.0; 3]; 2 * s];
+        g.sole_points_world(
+            &[[1.0, 2.0, 3.0], [0.0, 0.0, 0.0]],
+            &[[1.0, 0.0, 0.0, 0.0], [2.0 * c, 0.0, 0.0, 2.0 * h]],
+            &mut out,
+        )
+        .unwrap();
+        for (k, p) in g.sole_points().iter().enumerate() {
+            let moved = out[k];
+            assert!(
+                (moved[0] - (p[0] + 1.0)).abs() < 1e-12 && (moved[2] - (p[2] + 3.0)).abs() < 1e-12
+            );
+            let turned = out[s + k];
+            assert!((turned[0] + p[1]).abs() < 1e-12 && (turned[1] - p[0]).abs() < 1e-12);
+            assert!((turned[2] - p[2]).abs() < 1e-12);
+        }
+        let mut short = vec![[0.0; 3]; s];
+        assert!(matches!(
+            g.sole_points_world(
+                &[[0.0; 3], [0.0; 3]],
+                &[[1.0, 0.0, 0.0, 0.0]; 2],
+                &mut short
+            ),
+            Err(FootholdError::LengthMismatch { what: "out", .. })
+        ));
+        assert!(matches!(
+            g.sole_points_world(
+                &[[f64::NAN, 0.0, 0.0]],
+                &[[1.0, 0.0, 0.0, 0.0]],
+                &mut out[..s]
+            ),
+            Err(FootholdError::NonFinitePosition { index: 0, .. })
+        ));
+    }
 
     #[test]
     fn toe_penalty_matches_the_formula() {

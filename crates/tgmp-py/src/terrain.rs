@@ -622,6 +622,26 @@ impl FootGeometry {
     fn sole_lift(&self) -> f64 {
         self.inner.sole_lift()
     }
+    /// `(N, S, 3)` world positions of the sole points of feet at `foot_pos (N, 3)` with
+    /// `foot_quat (N, 4)` (w, x, y, z).
+    fn sole_points_world<'py>(
+        &self,
+        py: Python<'py>,
+        foot_pos: &Bound<'py, PyAny>,
+        foot_quat: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+        let p = rows::<3>(foot_pos, "foot_pos", "(N, 3)")?;
+        let n = p.shape()[0];
+        let q = FloatArray::extract(foot_quat, "foot_quat")?;
+        q.expect_shape(&[Some(n), Some(4)], &format!("({n}, 4)"))?;
+        q.expect_finite()?;
+        let s = self.inner.sole_points().len();
+        let mut out = vec![[0.0; 3]; n * s];
+        self.inner
+            .sole_points_world(as_rows::<3>(p.values()), as_rows::<4>(q.values()), &mut out)
+            .map_err(foot_err)?;
+        to_numpy(py, out.into_iter().flatten().collect(), &[n, s, 3])
+    }
 }
 
 /// `(d_toe (N,), d_sole (N,))` for feet at `foot_pos (N, 3)` with `foot_quat (N, 4)` (w, x, y, z).

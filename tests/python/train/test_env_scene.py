@@ -90,11 +90,10 @@ def test_foot_pose_sensors_give_the_link_frame_the_foothold_geometry_is_in(scene
     np.testing.assert_allclose(np.abs(np.sum(quat * data.xquat[layout.foot_bodies], axis=1)), 1.0, atol=1e-12)
     # The sole sample points of tgmp's foot geometry, placed with these poses, lie on the bottom
     # face of MuJoCo's foot collision box: the foothold terms measure the foot the physics touches with.
-    sole = np.asarray(tgmp.FootGeometry.kuavo().sole_points)
+    soles = tgmp.FootGeometry.kuavo().sole_points_world(pos, quat)
     for foot, body in enumerate(layout.foot_bodies):
         (box,) = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body]
-        rot = data.xmat[body].reshape(3, 3)
-        points = pos[foot] + sole @ rot.T
+        points = soles[foot]
         local = (points - data.geom_xpos[box]) @ data.geom_xmat[box].reshape(3, 3)
         half = model.geom_size[box]
         np.testing.assert_allclose(local[:, 2], -half[2], atol=1e-6)

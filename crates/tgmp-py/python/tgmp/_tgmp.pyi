@@ -279,6 +279,8 @@ class FootGeometry:
     def sole_max_distance(self) -> float: ...
     @property
     def sole_lift(self) -> float: ...
+    def sole_points_world(self, foot_pos: ArrayF, foot_quat: ArrayF) -> npt.NDArray[np.float64]:
+        """(N, S, 3) world positions of the sole points of feet at (N, 3) with quaternions (N, 4)."""
 
 def foothold_distances(
     terrain: Terrain, foot_pos: ArrayF, foot_quat: ArrayF, geometry: FootGeometry | None = None

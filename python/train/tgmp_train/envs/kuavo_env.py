@@ -43,7 +43,7 @@ from tgmp_train.envs.observations import (
 )
 from tgmp_train.envs.pushes import PushSchedule
 from tgmp_train.envs.randomization import make_variants
-from tgmp_train.envs.reference_init import ReferenceFrames, sole_points_world
+from tgmp_train.envs.reference_init import ReferenceFrames
 from tgmp_train.envs.rewards import StepState, compute_rewards
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
@@ -118,7 +118,7 @@ class KuavoEnv:
         self.scanner = tgmp.HeightScanner()
         self.observation = ObservationPath(self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64))
         self._terrain_floor = self.grid.terrain.bounds[0][2]
-        self._sole_points = np.asarray(tgmp.FootGeometry.kuavo().sole_points, dtype=np.float64)
+        self._foot = tgmp.FootGeometry.kuavo()
         ri = cfg.reference_init
         self.reference: ReferenceFrames | None = None
         if ri.fraction > 0.0 and not self.evaluation:
@@ -562,11 +562,10 @@ class KuavoEnv:
         sole sample point of their feet is `RobotConfig.spawn_clearance` above the ground."""
         last = self.backend.sensordata[ids, -1]
         lay, k = self.layout, ids.size
-        points = sole_points_world(
-            last[:, lay.sensor_foot_pos].reshape(k, 2, 3),
-            last[:, lay.sensor_foot_quat].reshape(k, 2, 4),
-            self._sole_points,
-        )
+        points = self._foot.sole_points_world(
+            np.ascontiguousarray(last[:, lay.sensor_foot_pos].reshape(-1, 3)),
+            np.ascontiguousarray(last[:, lay.sensor_foot_quat].reshape(-1, 4)),
+        ).reshape(k, -1, 3)
         ground = ground_below(self.grid.terrain, points.reshape(-1, 3)).reshape(k, -1)
         # Points over a gap see no ground (+inf gap); start platforms always have ground under a foot.
         gap = np.min(points[:, :, 2] - ground, axis=1)

@@ -8,8 +8,8 @@ DeepMimic and AMP) puts the robot where stepping is what keeps it up.
 Each frame keeps what does not depend on where the motion was recorded: the joint positions and
 velocities, the base orientation without its heading, the base velocities in the heading frame.
 Placing a frame turns it to the tile's heading and sets the base height so that the lowest sole
-sample point of the two feet (`tgmp.FootGeometry`) is `RobotConfig.spawn_clearance` above the
-ground under it, whatever height the motion's base had.
+sample point of the two feet (`tgmp.FootGeometry.sole_points_world`) is
+`RobotConfig.spawn_clearance` above the ground under it, whatever height the motion's base had.
 """
 
 from __future__ import annotations
@@ -144,20 +144,3 @@ def _frames(
     for step, limit in ((joint_step, max_joint_vel), (turn_step, max_ang_vel)):
         keep &= (np.r_[step[0], step] <= limit) & (np.r_[step, step[-1]] <= limit)
     return tilt[keep], lin[keep], ang[keep], motion.dof_pos[keep], motion.dof_vel()[keep]
-
-
-def sole_points_world(foot_pos: FloatArray, foot_quat: FloatArray, sole_points: FloatArray) -> FloatArray:
-    """World positions of the sole sample points of each robot's two feet.
-
-    Args:
-        foot_pos: (K, 2, 3) foot-link origins, world, m.
-        foot_quat: (K, 2, 4) foot-link orientations (w, x, y, z).
-        sole_points: (P, 3) sole sample points in the foot-link frame (`tgmp.FootGeometry`).
-
-    Returns:
-        (K, 2 P, 3): the left foot's P points, then the right foot's.
-    """
-    k = foot_pos.shape[0]
-    rot = Rotation.from_quat(foot_quat.reshape(-1, 4), scalar_first=True).as_matrix()
-    points = foot_pos.reshape(-1, 1, 3) + np.einsum("fij,pj->fpi", rot, sole_points)
-    return points.reshape(k, -1, 3)
