@@ -630,11 +630,8 @@ impl FootGeometry {
         foot_pos: &Bound<'py, PyAny>,
         foot_quat: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-        let p = rows::<3>(foot_pos, "foot_pos", "(N, 3)")?;
+        let (p, q) = foot_poses(foot_pos, foot_quat)?;
         let n = p.shape()[0];
-        let q = FloatArray::extract(foot_quat, "foot_quat")?;
-        q.expect_shape(&[Some(n), Some(4)], &format!("({n}, 4)"))?;
-        q.expect_finite()?;
         let s = self.inner.sole_points().len();
         let mut out = vec![[0.0; 3]; n * s];
         self.inner
@@ -642,6 +639,19 @@ impl FootGeometry {
             .map_err(foot_err)?;
         to_numpy(py, out.into_iter().flatten().collect(), &[n, s, 3])
     }
+}
+
+/// Checked foot poses: positions `(N, 3)` and finite quaternions `(N, 4)` (w, x, y, z).
+fn foot_poses<'py>(
+    foot_pos: &Bound<'py, PyAny>,
+    foot_quat: &Bound<'py, PyAny>,
+) -> PyResult<(FloatArray<'py>, FloatArray<'py>)> {
+    let p = rows::<3>(foot_pos, "foot_pos", "(N, 3)")?;
+    let n = p.shape()[0];
+    let q = FloatArray::extract(foot_quat, "foot_quat")?;
+    q.expect_shape(&[Some(n), Some(4)], &format!("({n}, 4)"))?;
+    q.expect_finite()?;
+    Ok((p, q))
 }
 
 /// `(d_toe (N,), d_sole (N,))` for feet at `foot_pos (N, 3)` with `foot_quat (N, 4)` (w, x, y, z).
@@ -654,11 +664,8 @@ fn foothold_distances<'py>(
     foot_quat: &Bound<'py, PyAny>,
     geometry: Option<PyRef<'py, FootGeometry>>,
 ) -> PyResult<ArrayPair<'py>> {
-    let p = rows::<3>(foot_pos, "foot_pos", "(N, 3)")?;
+    let (p, q) = foot_poses(foot_pos, foot_quat)?;
     let n = p.shape()[0];
-    let q = FloatArray::extract(foot_quat, "foot_quat")?;
-    q.expect_shape(&[Some(n), Some(4)], &format!("({n}, 4)"))?;
-    q.expect_finite()?;
     let kuavo;
     let geometry = match &geometry {
         Some(g) => &g.inner,
