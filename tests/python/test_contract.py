@@ -45,7 +45,8 @@ def test_the_training_values_and_the_layout_make_the_contract() -> None:
     contract = training_contract()
     contract.validate()
     data = json.loads(contract.to_json())
-    assert data["version"] == tgmp.CONTRACT_VERSION == 2
+    assert data["version"] == tgmp.CONTRACT_VERSION == 3
+    assert data["observation"]["gait_period_steps"] == contract.gait_period_steps == 0
     assert data["joint_names"] == tgmp.POLICY_JOINTS
     assert data["q0"] == tgmp.DEFAULT_Q0
     assert data["head_pitch"] == contract.head_pitch == tgmp.DEFAULT_HEAD_PITCH
@@ -66,15 +67,20 @@ def test_json_round_trips() -> None:
     assert again != training_contract()
 
 
-def test_a_version_1_contract_reads_with_the_head_at_zero() -> None:
-    data = json.loads(training_contract().to_json())
-    data["version"] = 1
-    del data["head_pitch"]
-    contract = tgmp.PolicyContract.from_json(json.dumps(data))
-    assert (contract.version, contract.head_pitch) == (2, 0.0)
+def test_the_gait_period_of_the_builder_reaches_the_contract() -> None:
+    builder = tgmp.ObservationBuilder(1, gait_period_steps=40)
+    contract = training_contract(**builder.config)
     contract.validate()
-    data["head_pitch"] = 0.45
-    with pytest.raises(tgmp.ContractError, match="version 1 has no field `head_pitch`"):
+    assert contract.gait_period_steps == 40
+    assert json.loads(contract.to_json())["observation"]["gait_period_steps"] == 40
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_contracts_from_before_the_gait_clock_are_refused(version: int) -> None:
+    data = json.loads(training_contract().to_json())
+    data["version"] = version
+    del data["observation"]["gait_period_steps"]
+    with pytest.raises(tgmp.ContractError, match=f"contract version {version}.*423-wide proprio"):
         tgmp.PolicyContract.from_json(json.dumps(data))
 
 

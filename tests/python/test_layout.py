@@ -52,7 +52,8 @@ def _reads_tgmp(value: ast.AST) -> bool:
 def test_the_tgmp_layout_matches_the_contract_sizes() -> None:
     assert tgmp.NUM_ACTIONS == len(tgmp.POLICY_JOINTS) == len(tgmp.DEFAULT_Q0) == 26
     assert sum(size for _, size in tgmp.FRAME_TERMS) == tgmp.ACTOR_FRAME_DIM == 84
-    assert tgmp.PROPRIO_DIM == tgmp.HISTORY_LEN * tgmp.ACTOR_FRAME_DIM + tgmp.COMMAND_DIM == 423
+    history = tgmp.HISTORY_LEN * tgmp.ACTOR_FRAME_DIM
+    assert tgmp.PROPRIO_DIM == history + tgmp.COMMAND_DIM + tgmp.GAIT_CLOCK_DIM == 425
     assert tgmp.SCAN_LEN == tgmp.SCAN_SHAPE[0] * tgmp.SCAN_SHAPE[1] == 63
     assert sum(size for _, size, _, _ in tgmp.PRIVILEGED_TERMS) == tgmp.PRIVILEGED_DIM
     assert all(scale > 0 for _, _, scale, _ in tgmp.PRIVILEGED_TERMS)

@@ -47,10 +47,32 @@ def test_proprio_is_the_history_oldest_first_then_the_command() -> None:
         builder.push(**frame)
     command = rng.normal(size=(N, 3))
     out = builder.proprio(command)
-    assert out.shape == (N, 423) and out.dtype == np.float64
+    assert out.shape == (N, 425) and out.dtype == np.float64
     history = np.concatenate([expected_frame(f, config) for f in frames[3:]], axis=1)
     np.testing.assert_allclose(out[:, :420], history, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(out[:, 420:], np.clip(command * np.array(config["command_scale"]), -30, 30))
+    np.testing.assert_allclose(out[:, 420:423], np.clip(command * np.array(config["command_scale"]), -30, 30))
+    # No gait period: the clock's two entries are zero and there is no phase.
+    np.testing.assert_array_equal(out[:, 423:], 0.0)
+    assert builder.gait_phase() is None
+
+
+def test_gait_clock_counts_ticks_from_each_reset() -> None:
+    rng = np.random.default_rng(3)
+    period = 40
+    builder = tgmp.ObservationBuilder(N, gait_period_steps=period)
+    assert builder.config["gait_period_steps"] == period
+    builder.reset(range(N), **random_frame(rng, N))
+    for _ in range(57):
+        builder.push(**random_frame(rng, N))
+    builder.reset([1], **random_frame(rng, 1))
+    builder.push(**random_frame(rng, N))
+    phase = np.array([58 % period, 1, 58 % period, 58 % period]) / period
+    np.testing.assert_allclose(builder.gait_phase(), phase, rtol=0, atol=1e-15)
+    out = builder.proprio(np.zeros((N, 3)))
+    clock = np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], axis=1)
+    np.testing.assert_allclose(out[:, 423:], clock, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="gait_period_steps"):
+        tgmp.ObservationBuilder(1, gait_period_steps=1)
 
 
 def test_reset_fills_the_history_of_one_robot() -> None:
@@ -72,7 +94,7 @@ def test_writes_into_caller_buffers() -> None:
     rng = np.random.default_rng(2)
     builder = tgmp.ObservationBuilder(N)
     builder.reset(range(N), **random_frame(rng, N))
-    buffer = np.full((N, 423), np.nan)
+    buffer = np.full((N, 425), np.nan)
     returned = builder.proprio(np.zeros((N, 3)), out=buffer)
     assert returned is buffer and np.isfinite(buffer).all()
     raw = rng.uniform(-3.0, 1.0, size=(N, 9, 7))

@@ -49,7 +49,7 @@ def test_executors_match_onnxruntime(tmp_path: pathlib.Path, contract: dict, inf
     assert policy.executor.startswith(inference), policy.executor
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(0)
-    proprio = rng.standard_normal((32, 423)).astype(np.float32)
+    proprio = rng.standard_normal((32, 425)).astype(np.float32)
     scan = rng.uniform(-1.0, 0.2, (32, 63)).astype(np.float32)
     expected = session.run(["action"], {"proprio": proprio, "height_scan": scan})[0]
     got = policy.run(proprio, scan)
@@ -62,7 +62,7 @@ def test_executors_match_onnxruntime(tmp_path: pathlib.Path, contract: dict, inf
 def test_rows_are_independent_and_repeatable(tmp_path: pathlib.Path, contract: dict) -> None:
     policy = tgmp.Policy.load(str(_write(tmp_path, make.build_policy(json.dumps(contract)))))
     rng = np.random.default_rng(1)
-    proprio = rng.standard_normal((5, 423)).astype(np.float32)
+    proprio = rng.standard_normal((5, 425)).astype(np.float32)
     scan = rng.standard_normal((5, 63)).astype(np.float32)
     batch = policy.run(proprio, scan)
     for b in range(5):
@@ -103,14 +103,14 @@ def test_a_different_interface_is_refused(tmp_path: pathlib.Path, contract: dict
 
 def test_bad_shapes_are_value_errors(tmp_path: pathlib.Path, contract: dict) -> None:
     policy = tgmp.Policy.load(str(_write(tmp_path, make.build_policy(json.dumps(contract)))))
-    with pytest.raises(ValueError, match=r"\(B, 423\)"):
+    with pytest.raises(ValueError, match=r"\(B, 425\)"):
         policy.run(np.zeros((2, 420), np.float32), np.zeros((2, 63), np.float32))
     with pytest.raises(ValueError, match=r"\(B, 63\)"):
-        policy.run(np.zeros((2, 423), np.float32), np.zeros((2, 9, 7), np.float32))
+        policy.run(np.zeros((2, 425), np.float32), np.zeros((2, 9, 7), np.float32))
     with pytest.raises(ValueError, match="batch"):
-        policy.run(np.zeros((2, 423), np.float32), np.zeros((3, 63), np.float32))
+        policy.run(np.zeros((2, 425), np.float32), np.zeros((3, 63), np.float32))
     with pytest.raises(ValueError, match="float32 or float64"):
-        policy.run(np.zeros((2, 423), np.int32), np.zeros((2, 63), np.float32))
+        policy.run(np.zeros((2, 425), np.int32), np.zeros((2, 63), np.float32))
 
 
 @pytest.mark.parametrize("inference", ["native", "tract"])
@@ -121,7 +121,7 @@ def test_the_trained_cnn_policy_matches_onnxruntime(inference: str) -> None:
     assert policy.executor.startswith(inference), policy.executor
     session = ort.InferenceSession(str(BUNDLED), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(4)
-    proprio = rng.uniform(-3.0, 3.0, (64, 423)).astype(np.float32)
+    proprio = rng.uniform(-3.0, 3.0, (64, 425)).astype(np.float32)
     scan = rng.uniform(-1.5, 0.5, (64, 63)).astype(np.float32)
     expected = session.run(["action"], {"proprio": proprio, "height_scan": scan})[0]
     np.testing.assert_allclose(policy.run(proprio, scan), expected, rtol=0.0, atol=1e-5)
@@ -138,7 +138,7 @@ def test_a_graph_the_native_executor_lacks_runs_with_tract(tmp_path: pathlib.Pat
     assert "Sigmoid" in policy.executor
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     rng = np.random.default_rng(6)
-    proprio = rng.standard_normal((8, 423)).astype(np.float32)
+    proprio = rng.standard_normal((8, 425)).astype(np.float32)
     scan = rng.standard_normal((8, 63)).astype(np.float32)
     expected = session.run(["action"], {"proprio": proprio, "height_scan": scan})[0]
     np.testing.assert_allclose(policy.run(proprio, scan), expected, rtol=0.0, atol=1e-5)

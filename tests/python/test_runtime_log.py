@@ -37,7 +37,7 @@ def _check_contents(by_topic: dict[str, list[dict]]) -> None:
     ran = [t for t in ticks if t["policy_ran"]]
     assert ran, "the policy never ran"
     assert all(
-        len(t["proprio"]) == 423 and len(t["height_scan"]) == 63 and len(t["action"]) == 26 for t in ran
+        len(t["proprio"]) == 425 and len(t["height_scan"]) == 63 and len(t["action"]) == 26 for t in ran
     )
     grids = next(v for k, v in by_topic.items() if k.endswith("perception/elevation"))
     for g in grids:

@@ -6,7 +6,8 @@
 //!
 //! Observation building is implemented once, here: [`ObservationBuilder`] scales and clips
 //! each actor frame by [`ObsConfig`], keeps the 5-frame history of N robots and writes
-//! `proprio = [O_t, c_t]`; the runtime uses it with N = 1 and the training environment (through
+//! `proprio = [O_t, c_t, g_t]` (`g_t` the gait clock, zero unless the config sets a gait period);
+//! the runtime uses it with N = 1 and the training environment (through
 //! Python) with N robots. [`ExpertStateBuilder`] assembles the expert state
 //! `s_t = [q, qdot, p_ee]` with the robot's forward kinematics.
 //!
@@ -66,8 +67,10 @@ pub const HISTORY_LEN: usize = 5;
 pub const HISTORY_DIM: usize = HISTORY_LEN * ACTOR_FRAME_DIM;
 /// The velocity command `c_t = [v_x, v_y, w_z]`.
 pub const COMMAND_DIM: usize = 3;
-/// The policy's `proprio` input: `[O_t, c_t]`.
-pub const PROPRIO_DIM: usize = HISTORY_DIM + COMMAND_DIM;
+/// The gait clock `g_t = [sin 2 pi phase, cos 2 pi phase]` (zeros when the policy has none).
+pub const GAIT_CLOCK_DIM: usize = 2;
+/// The policy's `proprio` input: `[O_t, c_t, g_t]`.
+pub const PROPRIO_DIM: usize = HISTORY_DIM + COMMAND_DIM + GAIT_CLOCK_DIM;
 /// Height-scan points along x (forward).
 pub const SCAN_NX: usize = 9;
 /// Height-scan points along y (left).
@@ -156,7 +159,7 @@ mod tests {
     fn sizes_match_the_contract() {
         assert_eq!(ACTOR_FRAME_DIM, 84);
         assert_eq!(HISTORY_DIM, 420);
-        assert_eq!(PROPRIO_DIM, 423);
+        assert_eq!(PROPRIO_DIM, 425);
         assert_eq!(PRIVILEGED_DIM, 83);
         assert_eq!(
             FRAME_TERMS.iter().map(|t| t.1).sum::<usize>(),

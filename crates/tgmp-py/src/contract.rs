@@ -65,6 +65,7 @@ impl PyPolicyContract {
         clip = DEFAULT_OBS_CLIP,
         height_scan_clip = DEFAULT_HEIGHT_SCAN_CLIP,
         height_scan_scale = 1.0,
+        gait_period_steps = 0,
     ))]
     #[allow(clippy::too_many_arguments)] // one keyword argument per value training chose
     fn new(
@@ -85,6 +86,7 @@ impl PyPolicyContract {
         clip: f64,
         height_scan_clip: [f64; 2],
         height_scan_scale: f64,
+        gait_period_steps: u32,
     ) -> PyResult<Self> {
         let q0: [f64; NUM_ACTIONS] = q0.try_into().map_err(|q0: Vec<f64>| {
             contract_err(CoreError::Length {
@@ -104,6 +106,7 @@ impl PyPolicyContract {
             clip,
             height_scan_clip,
             height_scan_scale,
+            gait_period_steps,
         };
         let inner = CoreContract::new(&TrainingSetup {
             obs,
@@ -118,9 +121,9 @@ impl PyPolicyContract {
         Ok(Self { inner })
     }
 
-    /// Parses the contract JSON (as stored under `CONTRACT_KEY`); a version-1 contract reads
-    /// with `head_pitch` 0. Raises ContractError on malformed JSON, a missing or unknown field or
-    /// an unknown version. Not validated: call `validate`.
+    /// Parses the contract JSON (as stored under `CONTRACT_KEY`). Raises ContractError on
+    /// malformed JSON, a missing or unknown field or a version other than `CONTRACT_VERSION`.
+    /// Not validated: call `validate`.
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
         let inner = CoreContract::from_json(text).map_err(contract_err)?;
@@ -225,6 +228,12 @@ impl PyPolicyContract {
     #[getter]
     fn head_pitch(&self) -> f64 {
         self.inner.head_pitch
+    }
+
+    /// Period of the gait clock in policy ticks (0: none).
+    #[getter]
+    fn gait_period_steps(&self) -> u32 {
+        self.inner.observation.gait_period_steps
     }
 
     fn __repr__(&self) -> String {

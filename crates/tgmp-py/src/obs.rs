@@ -106,7 +106,8 @@ fn write_output<'py>(
 }
 
 /// The actor observation of N robots: scaled frames, a 5-frame history (oldest first) and
-/// `proprio = [O_t, c_t]` (N, 423); the single implementation shared with the runtime.
+/// `proprio = [O_t, c_t, g_t]` (N, 425, `g_t` the gait clock); the single implementation shared
+/// with the runtime.
 #[pyclass(name = "ObservationBuilder", module = "tgmp._tgmp")]
 pub(crate) struct ObservationBuilder {
     inner: CoreBuilder,
@@ -128,6 +129,7 @@ impl ObservationBuilder {
         clip = DEFAULT_OBS_CLIP,
         height_scan_clip = DEFAULT_HEIGHT_SCAN_CLIP,
         height_scan_scale = 1.0,
+        gait_period_steps = 0,
     ))]
     #[allow(clippy::too_many_arguments)] // one keyword argument per config field
     fn new(
@@ -142,6 +144,7 @@ impl ObservationBuilder {
         clip: f64,
         height_scan_clip: [f64; 2],
         height_scan_scale: f64,
+        gait_period_steps: u32,
     ) -> PyResult<Self> {
         let mut config = ObsConfig {
             ang_vel_scale,
@@ -153,6 +156,7 @@ impl ObservationBuilder {
             clip,
             height_scan_clip,
             height_scan_scale,
+            gait_period_steps,
             ..ObsConfig::default()
         };
         if let Some(obj) = q0.filter(|o| !o.is_none()) {
@@ -185,7 +189,16 @@ impl ObservationBuilder {
         d.set_item("clip", c.clip)?;
         d.set_item("height_scan_clip", c.height_scan_clip.to_vec())?;
         d.set_item("height_scan_scale", c.height_scan_scale)?;
+        d.set_item("gait_period_steps", c.gait_period_steps)?;
         Ok(d)
+    }
+
+    /// The gait phase of every robot (N,) in [0, 1), or None without a clock
+    /// (`gait_period_steps` 0): the phase its next `proprio` row encodes.
+    fn gait_phase<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArrayDyn<f64>>>> {
+        let n = self.inner.num_envs();
+        let phases: Option<Vec<f64>> = (0..n).map(|env| self.inner.gait_phase(env)).collect();
+        phases.map(|p| to_numpy(py, p, &[n])).transpose()
     }
 
     /// Appends one frame for every robot; each array has N rows.
@@ -232,8 +245,8 @@ impl ObservationBuilder {
             .map_err(obs_err)
     }
 
-    /// `proprio` (N, 423) = [history oldest first, scaled command] for `command` (N, 3);
-    /// written into `out` (a float64 (N, 423) array) when given.
+    /// `proprio` (N, 425) = [history oldest first, scaled command, gait clock] for `command`
+    /// (N, 3); written into `out` (a float64 (N, 425) array) when given.
     #[pyo3(signature = (command, out = None))]
     fn proprio<'py>(
         &self,

@@ -94,7 +94,7 @@ impl PyPolicy {
         json_to_dict(py, &c.to_json())
     }
 
-    /// Runs the policy on a batch: `proprio` (B, 423) and `height_scan` (B, 63) -> (B, 26) float32.
+    /// Runs the policy on a batch: `proprio` (B, 425) and `height_scan` (B, 63) -> (B, 26) float32.
     fn run<'py>(
         &self,
         py: Python<'py>,
@@ -102,7 +102,7 @@ impl PyPolicy {
         height_scan: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let p = FloatArray::extract(proprio, "proprio")?;
-        p.expect_shape(&[None, Some(PROPRIO_DIM)], "(B, 423)")?;
+        p.expect_shape(&[None, Some(PROPRIO_DIM)], "(B, 425)")?;
         let s = FloatArray::extract(height_scan, "height_scan")?;
         s.expect_shape(&[None, Some(SCAN_LEN)], "(B, 63)")?;
         let batch = p.shape()[0];

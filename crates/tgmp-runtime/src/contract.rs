@@ -9,10 +9,14 @@
 //!
 //! # Versions
 //!
-//! - Version 2 (written by this code) adds `head_pitch`, the head pitch the policy was trained
-//!   with (rad); the runtime holds the head there.
-//! - Version 1 has no `head_pitch`. It is read as `head_pitch` = [`V1_HEAD_PITCH`] (0: version-1
-//!   training held the simulated head at 0) and becomes a version-2 contract in memory.
+//! - Version 3 (written and read by this code) adds the gait clock: `proprio` is
+//!   `[O_t, c_t, g_t]` (425 wide) and `observation.gait_period_steps` is the clock's period in
+//!   policy ticks (0: no clock, the two entries are zero). The runtime's observation builder
+//!   generates the clock from it, restarting at phase 0 when the policy takes over.
+//! - Version 2 added `head_pitch`, the head pitch the policy was trained with (rad); the runtime
+//!   holds the head there. Versions 1 and 2 describe a 423-wide `proprio` without the clock and
+//!   are refused ([`ContractError::Version`]): re-export such a policy with `tgmp-train export`,
+//!   which widens its checkpoint with zero clock weights.
 //!
 //! # The head pitch and `gains.head-pitch-rad`
 //!
@@ -32,10 +36,8 @@ use crate::robot::RobotLimits;
 
 /// The ONNX metadata key that holds the contract JSON.
 pub const CONTRACT_KEY: &str = "tgmp.contract";
-/// The contract version this runtime writes; it reads versions 1 and 2.
-pub const CONTRACT_VERSION: u32 = 2;
-/// The head pitch a version-1 contract is read with, rad: version-1 training held the head at 0.
-pub const V1_HEAD_PITCH: f64 = 0.0;
+/// The contract version this runtime writes and reads.
+pub const CONTRACT_VERSION: u32 = 3;
 /// The action clip every contract carries: the training environment applies actions unclipped,
 /// so the runtime's clip is only a bound on non-physical outputs.
 pub const ACTION_CLIP: f64 = 100.0;
@@ -59,20 +61,12 @@ pub enum ContractError {
     #[error("`{CONTRACT_KEY}` is not a valid contract: {0}")]
     Json(#[from] serde_json::Error),
     /// The contract's version is not one this runtime reads.
-    #[error("contract version {found}, this runtime reads versions 1 and {CONTRACT_VERSION}")]
+    #[error(
+        "contract version {found}, this runtime reads version {CONTRACT_VERSION} (versions 1 and 2 have a 423-wide proprio without the gait clock: re-export the policy with `tgmp-train export`)"
+    )]
     Version {
         /// Version in the file.
         found: u64,
-    },
-    /// A field that the contract's version does not have.
-    #[error("contract version {version} has no field `{field}` (added in version {added})")]
-    NotInVersion {
-        /// The field.
-        field: &'static str,
-        /// The contract's version.
-        version: u32,
-        /// The version that added the field.
-        added: u32,
     },
     /// A list has the wrong length.
     #[error("contract field `{field}` has {found} entries, expected {expected}")]
@@ -206,8 +200,7 @@ pub struct PolicyContract {
     pub kp: Vec<f64>,
     /// PD velocity gains the policy was trained with (26), N m s/rad.
     pub kd: Vec<f64>,
-    /// Head pitch the policy was trained with and the runtime holds (head yaw 0), rad
-    /// (version 2; a version-1 contract reads as [`V1_HEAD_PITCH`]).
+    /// Head pitch the policy was trained with and the runtime holds (head yaw 0), rad.
     pub head_pitch: f64,
     /// Control period, s.
     pub policy_dt: f64,
@@ -229,6 +222,8 @@ pub struct ObservationContract {
     pub command_scale: [f64; 3],
     /// Every scaled `proprio` entry (frame terms and command) is clipped to `[-clip, clip]`.
     pub clip: f64,
+    /// Period of the gait clock `g_t` in policy ticks; 0: no clock (`g_t` is zero).
+    pub gait_period_steps: u32,
 }
 
 /// One term of the actor frame: the raw value is multiplied by `scale` (then clipped by the
@@ -303,34 +298,19 @@ pub struct Deployment {
 }
 
 impl PolicyContract {
-    /// Parses a contract from its JSON text; a version-1 contract is read with `head_pitch` =
-    /// [`V1_HEAD_PITCH`] and becomes version [`CONTRACT_VERSION`].
+    /// Parses a contract from its JSON text.
     ///
     /// # Errors
-    /// [`ContractError::Version`] on a version other than 1 and 2,
-    /// [`ContractError::NotInVersion`] on a version-1 contract with `head_pitch`,
+    /// [`ContractError::Version`] on a version other than [`CONTRACT_VERSION`],
     /// [`ContractError::Json`] on malformed JSON, a missing field or an unknown one.
     pub fn from_json(text: &str) -> Result<Self, ContractError> {
-        let mut value: serde_json::Value = serde_json::from_str(text)?;
-        // A missing or non-integer version is left to serde, which names the field.
-        if let Some(object) = value.as_object_mut()
-            && let Some(version) = object.get("version").and_then(serde_json::Value::as_u64)
+        let value: serde_json::Value = serde_json::from_str(text)?;
+        // A missing or non-integer version is left to serde, which names the field; an old
+        // version is named before its missing fields are.
+        if let Some(found) = value.get("version").and_then(serde_json::Value::as_u64)
+            && found != u64::from(CONTRACT_VERSION)
         {
-            match version {
-                1 => {
-                    if object.contains_key("head_pitch") {
-                        return Err(ContractError::NotInVersion {
-                            field: "head_pitch",
-                            version: 1,
-                            added: 2,
-                        });
-                    }
-                    object.insert("head_pitch".into(), V1_HEAD_PITCH.into());
-                    object.insert("version".into(), CONTRACT_VERSION.into());
-                }
-                2 => {}
-                found => return Err(ContractError::Version { found }),
-            }
+            return Err(ContractError::Version { found });
         }
         Ok(serde_json::from_value(value)?)
     }
@@ -379,6 +359,7 @@ impl PolicyContract {
                     .collect(),
                 command_scale: obs.command_scale,
                 clip: obs.clip,
+                gait_period_steps: obs.gait_period_steps,
             },
             height_scan: HeightScanContract {
                 nx: SCAN_NX,
@@ -427,6 +408,7 @@ impl PolicyContract {
             clip: self.observation.clip,
             height_scan_clip: self.height_scan.clip,
             height_scan_scale: self.height_scan.scale,
+            gait_period_steps: self.observation.gait_period_steps,
         }
     }
 
@@ -531,6 +513,14 @@ impl PolicyContract {
             "must be finite",
         )?;
         check_all("observation.clip", &[obs.clip], positive, "must be > 0")?;
+        if obs.gait_period_steps == 1 {
+            return Err(ContractError::Value {
+                field: "observation.gait_period_steps",
+                index: 0,
+                value: 1.0,
+                reason: "must be 0 (no clock) or at least 2",
+            });
+        }
         check_all(
             "height_scan.scale",
             &[self.height_scan.scale],
@@ -695,7 +685,8 @@ mod tests {
     #[test]
     fn default_contract_passes_and_round_trips() {
         let c = contract();
-        assert_eq!(c.version, 2);
+        assert_eq!(c.version, 3);
+        assert_eq!(c.observation.gait_period_steps, 0);
         assert_eq!(c.head_pitch, tgmp_core::kuavo::DEFAULT_HEAD_PITCH);
         c.check(&kuavo_limits(), &deployment()).unwrap();
         assert_eq!(PolicyContract::from_json(&c.to_json()).unwrap(), c);
@@ -709,6 +700,7 @@ mod tests {
             command_scale: [1.0, 1.5, 0.5],
             height_scan_clip: [-1.0, 0.25],
             height_scan_scale: 2.0,
+            gait_period_steps: 40,
             ..ObsConfig::default()
         };
         obs.q0[3] = 0.5;
@@ -737,40 +729,21 @@ mod tests {
     }
 
     #[test]
-    fn a_version_1_contract_reads_with_the_head_at_zero() {
-        let c = contract();
-        let mut v = json_value(&c);
-        v["version"] = serde_json::json!(1);
-        v.as_object_mut().unwrap().remove("head_pitch");
-        let read = PolicyContract::from_json(&v.to_string()).unwrap();
-        assert_eq!(read.version, CONTRACT_VERSION);
-        assert_eq!(read.head_pitch, 0.0);
-        assert_eq!(
-            read,
-            PolicyContract {
-                head_pitch: 0.0,
-                ..c
-            }
-        );
-        assert_eq!(json_value(&read)["version"], 2);
-    }
-
-    #[test]
     fn versions_and_the_head_pitch_field_are_checked_when_read() {
-        let mut v = json_value(&contract());
-        v["version"] = serde_json::json!(1);
-        let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
-        assert!(
-            matches!(
-                err,
-                ContractError::NotInVersion {
-                    field: "head_pitch",
-                    version: 1,
-                    added: 2
-                }
-            ),
-            "{err}"
-        );
+        for old in [1, 2] {
+            let mut v = json_value(&contract());
+            v["version"] = serde_json::json!(old);
+            v["observation"]
+                .as_object_mut()
+                .unwrap()
+                .remove("gait_period_steps");
+            let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
+            assert!(
+                matches!(err, ContractError::Version { found } if found == old),
+                "{err}"
+            );
+            assert!(err.to_string().contains("423-wide proprio"), "{err}");
+        }
 
         let mut v = json_value(&contract());
         v.as_object_mut().unwrap().remove("head_pitch");
@@ -778,19 +751,23 @@ mod tests {
         assert!(err.to_string().contains("head_pitch"), "{err}");
 
         let mut v = json_value(&contract());
-        v["version"] = serde_json::json!(3);
+        v["observation"]
+            .as_object_mut()
+            .unwrap()
+            .remove("gait_period_steps");
         let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
-        assert!(matches!(err, ContractError::Version { found: 3 }), "{err}");
-        assert_eq!(
-            err.to_string(),
-            "contract version 3, this runtime reads versions 1 and 2"
-        );
+        assert!(err.to_string().contains("gait_period_steps"), "{err}");
+
+        let mut v = json_value(&contract());
+        v["version"] = serde_json::json!(4);
+        let err = PolicyContract::from_json(&v.to_string()).unwrap_err();
+        assert!(matches!(err, ContractError::Version { found: 4 }), "{err}");
 
         let mut c = contract();
-        c.version = 1;
+        c.version = 2;
         assert!(matches!(
             c.validate().unwrap_err(),
-            ContractError::Version { found: 1 }
+            ContractError::Version { found: 2 }
         ));
     }
 

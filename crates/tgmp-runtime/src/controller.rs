@@ -71,7 +71,7 @@ impl ActionSource for Policy {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "ipc", derive(schemars::JsonSchema))]
 pub struct PolicyIo {
-    /// `proprio` (423).
+    /// `proprio` (425).
     #[serde(with = "Float::<[f32; PROPRIO_DIM]>")]
     pub proprio: [f32; PROPRIO_DIM],
     /// `height_scan` (63).
@@ -464,10 +464,13 @@ impl<P: ActionSource> Controller<P> {
             last_action: &self.last_action64,
         };
         let obs_fault = |_| fault::NONFINITE_STATE;
+        // The first policy tick fills the history and starts the gait clock at phase 0, as the
+        // training environment's first observation of an episode; later ticks push a frame.
         if std::mem::take(&mut self.reset_history) {
             self.obs.reset(&[0], &frame).map_err(obs_fault)?;
+        } else {
+            self.obs.push(&frame).map_err(obs_fault)?;
         }
-        self.obs.push(&frame).map_err(obs_fault)?;
         self.obs
             .write_proprio(&self.velocity, &mut self.proprio64)
             .map_err(obs_fault)?;

@@ -1,7 +1,7 @@
 //! ONNX policy inference (docs/specification.md section 5).
 //!
 //! [`Policy::load`] reads the model, its `tgmp.contract` metadata and its interface (inputs
-//! `proprio` (B, 423) and `height_scan` (B, 63), output `action` (B, 26)), and has tract type and
+//! `proprio` (B, 425) and `height_scan` (B, 63), output `action` (B, 26)), and has tract type and
 //! optimise it for batch 1. The graph is then lowered to the [`native`] executor, which runs a
 //! tick without a heap allocation, and the two are compared on probe inputs: the native plan is
 //! used when it agrees with tract (to [`NATIVE_TOLERANCE`]); otherwise, or when the graph holds

@@ -2,12 +2,12 @@
 
 The network is an MLP on ``[proprio, height_scan]`` with tanh hidden layers (default one layer of
 64; ``--layers 512,256,128`` for the size of a real actor) and random weights (fixed seed),
-inputs ``proprio`` (B, 423) and ``height_scan`` (B, 63), output ``action`` (B, 26),
+inputs ``proprio`` (B, 425) and ``height_scan`` (B, 63), output ``action`` (B, 26),
 opset 17, and the given contract JSON stored under the metadata key ``tgmp.contract``.
 
 Usage:
     python make_test_policy.py --contract CONTRACT.json --out POLICY.onnx [--seed 0]
-        [--layers 64] [--nan] [--proprio-dim 423] [--no-contract]
+        [--layers 64] [--nan] [--proprio-dim 425] [--no-contract]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-PROPRIO_DIM = 423
+PROPRIO_DIM = 425
 SCAN_LEN = 63
 NUM_ACTIONS = 26
 
@@ -38,7 +38,7 @@ def build_policy(
         seed: Seed of the weights.
         hidden: Width of the hidden layer, or the widths of several.
         nan: Put a NaN in the output bias, so that every action has a NaN.
-        proprio_dim: Width of the ``proprio`` input (423 for a valid policy).
+        proprio_dim: Width of the ``proprio`` input (425 for a valid policy).
 
     Returns:
         The checked ONNX model.

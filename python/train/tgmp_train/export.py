@@ -1,6 +1,6 @@
 """Export of a trained actor to ONNX with the ``tgmp.contract`` metadata the runtime checks.
 
-The ONNX graph has inputs ``proprio`` (B, 423) and ``height_scan`` (B, 63) and the output
+The ONNX graph has inputs ``proprio`` (B, 425) and ``height_scan`` (B, 63) and the output
 ``action`` (B, 26): the deterministic policy (Gaussian mean), opset 17. The metadata entry
 ``tgmp.CONTRACT_KEY`` holds the JSON of a :class:`tgmp.PolicyContract`, the runtime's own contract
 (Rust ``tgmp_runtime::contract``): it is built, validated and read by the runtime's code, and the
@@ -60,7 +60,7 @@ class DeployedPolicy(nn.Module):
         """Actions.
 
         Args:
-            proprio: (B, 423). height_scan: (B, 63).
+            proprio: (B, 425). height_scan: (B, 63).
 
         Returns:
             Actions, shape (B, 26).

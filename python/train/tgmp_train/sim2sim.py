@@ -101,6 +101,10 @@ class Sim2SimConfig:
     """Simulated seconds after the first command before ``start`` is requested (standing first)."""
     realtime: bool = True
     """Pace the simulation to the wall clock (the runtime ticks on the wall clock)."""
+    gantry: bool = True
+    """Hold the base at its spawn pose, feet just off the ground, until the runtime reports
+    ``walking`` (a real Kuavo hangs in its gantry while it stands up to q0): on the robot maker's
+    deployed gains the PD alone cannot hold q0 on the ground, the policy balances the robot."""
     runtime: Path | None = None
     """``tgmp-runtime`` binary: when given, the perception process and the control loop are started."""
     log: Path | None = None
@@ -147,6 +151,9 @@ class SimRobot:
         termination: The training environment's fall thresholds (:meth:`fallen`).
         terrain: The terrain (its first tile's start pose is used).
         physics_hz: Physics rate.
+
+    Attributes:
+        held: The base is held at its spawn pose after every step (the gantry), joints free.
     """
 
     def __init__(
@@ -184,6 +191,8 @@ class SimRobot:
         self.data.qpos[self.root_q + 3 : self.root_q + 7] = [np.cos(half), 0.0, 0.0, np.sin(half)]
         self.terrain = terrain
         self.termination = termination
+        self.held = False
+        self._spawn = self.data.qpos[self.root_q : self.root_q + 7].copy()
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -226,6 +235,10 @@ class SimRobot:
         self.data.qfrc_applied[:] = 0.0
         self.data.qfrc_applied[self.dof_adr] = self.tau
         mujoco.mj_step(self.model, self.data)
+        if self.held:
+            self.data.qpos[self.root_q : self.root_q + 7] = self._spawn
+            self.data.qvel[self.root_v : self.root_v + 6] = 0.0
+            mujoco.mj_forward(self.model, self.data)
         lin_vel = self.data.qvel[self.root_v : self.root_v + 3].copy()
         world_acc = (lin_vel - self._last_lin_vel) / self.dt
         self._last_lin_vel = lin_vel
@@ -286,6 +299,7 @@ def simulate(cfg: Sim2SimConfig, link: tgmp.RobotLink) -> Sim2SimResult:
     """
     terrain = make_terrain(cfg.terrain, cfg.seed, cfg.env)
     robot = SimRobot(cfg.env.robot, cfg.env.termination, terrain, cfg.physics_hz)
+    robot.held = cfg.gantry
     lidar = tgmp.Lidar(seed=cfg.seed)
     steps = round(cfg.duration * cfg.physics_hz)
     state_every = max(1, round(cfg.physics_hz / cfg.state_hz))
@@ -317,6 +331,9 @@ def simulate(cfg: Sim2SimConfig, link: tgmp.RobotLink) -> Sim2SimResult:
         status = link.receive_status()
         if status is not None:
             last_mode = status["mode"]
+            if robot.held and last_mode == "walking":
+                robot.held = False
+                logger.info("walking at t = %.2f s: the gantry lets go", t)
         now_ns = time.monotonic_ns()
         if k % state_every == 0:
             robot.publish_state(link, now_ns)

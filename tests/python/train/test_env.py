@@ -10,6 +10,7 @@ import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
 from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
+from tgmp_train.envs.rewards import gait_stance
 
 KINDS = TerrainConfig().kinds
 
@@ -27,8 +28,9 @@ def test_random_actions_give_finite_observations_of_the_contract_shapes(kind: st
     shapes = {
         "actor": (2, 420),
         "command": (2, 3),
+        "gait_clock": (2, 2),
         "height_scan": (2, 63),
-        "critic": (2, 420 + 3 + 63 + PRIVILEGED_DIM),
+        "critic": (2, 425 + 63 + PRIVILEGED_DIM),
         "expert_state": (2, 64),
     }
     g = torch.Generator().manual_seed(1)
@@ -48,11 +50,38 @@ def test_random_actions_give_finite_observations_of_the_contract_shapes(kind: st
     for name, shape in shapes.items():
         value = getattr(obs, name)
         assert value.shape == shape and value.dtype == torch.float32, name
-    assert obs.proprio.shape == (2, 423)
+    assert obs.proprio.shape == (2, 425)
     assert reward.shape == (2,) and reward.dtype == torch.float32
     assert terminated.dtype == torch.bool and truncated.dtype == torch.bool
     assert {"reward/lin_vel_tracking", "reward/foothold_toe", "reward/termination"} <= set(info["log"])
     assert resets > 0, "random actions should end some episodes"
+    env.close()
+
+
+def test_the_gait_clock_runs_per_robot_from_each_reset_and_pays_the_contact_schedule() -> None:
+    cfg = small_config(("flat",))
+    cfg.rewards.weights.gait_contact = 1.0
+    with pytest.raises(ValueError, match="need a gait clock"):
+        KuavoEnv(cfg)
+    cfg.gait_period_steps = 8
+    env = KuavoEnv(cfg)
+    obs = env.reset()
+    np.testing.assert_allclose(obs.gait_clock.numpy(), [[0.0, 1.0], [0.0, 1.0]], atol=1e-7)
+    steps = np.zeros(2, dtype=int)
+    g = torch.Generator().manual_seed(2)
+    for _ in range(60):
+        phase = env.gait_phase.copy()
+        obs, _, terminated, truncated, info = env.step(0.3 * torch.randn(2, 26, generator=g))
+        steps = np.where((terminated | truncated).numpy(), 0, steps + 1)
+        expected = (steps % 8) / 8
+        np.testing.assert_allclose(env.gait_phase, expected, atol=1e-12)
+        clock = np.stack([np.sin(2 * np.pi * expected), np.cos(2 * np.pi * expected)], axis=1)
+        np.testing.assert_allclose(obs.gait_clock.numpy(), clock, atol=1e-6)
+        # The reward reads the phase the action was chosen on and the contacts it led to.
+        if not (terminated | truncated).any():
+            stance = gait_stance(phase, cfg.rewards.stance_fraction)
+            paid = env.dt * np.mean(env.foot_contact == stance, axis=1)
+            assert info["log"]["reward/gait_contact"] == pytest.approx(paid.mean(), rel=1e-12)
     env.close()
 
 

@@ -16,7 +16,7 @@ from tgmp_train.envs.config import (
     term,
     term_group,
 )
-from tgmp_train.envs.rewards import REWARD_TERMS, StepState, compute_rewards
+from tgmp_train.envs.rewards import REWARD_TERMS, StepState, compute_rewards, gait_stance
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 
 
@@ -72,6 +72,10 @@ def constructed_state() -> StepState:
         feet_contact_time=np.array([[0.3, 0.0], [0.0, 0.0]]),
         non_foot_contact=np.array([False, True]),
         terminated=np.array([False, True]),
+        feet_height=np.array([[0.0, 0.10], [0.3, 0.02]]),
+        # Robot 0 at a quarter of its gait (left stance, right swing); robot 1 at 0.7 (left
+        # swing, right stance: its right foot is in the air out of turn).
+        gait_phase=np.array([0.25, 0.7]),
     )
 
 
@@ -109,6 +113,10 @@ EXPECTED_ROBOT0 = {
     "single_stance": 0.25,
     # upright
     "orientation": 0.0,
+    # the left foot stands and the right swings, as scheduled
+    "gait_contact": 1.0,
+    # the swinging right foot is 0.10 m up, 0.02 m above the 0.08 m asked
+    "swing_height": 0.02**2,
 }
 
 
@@ -142,6 +150,21 @@ def test_single_stance_is_capped_and_needs_exactly_one_foot_down() -> None:
     assert REWARD_TERMS["single_stance"](both, CFG)[0] == 0.0
     still = dataclasses.replace(s, command=np.zeros((2, 3)))
     assert REWARD_TERMS["single_stance"](still, CFG)[0] == 0.0
+
+
+def test_gait_terms_follow_the_clock_schedule() -> None:
+    s = constructed_state()
+    # Robot 1, phase 0.7: the left foot swings (in the air: right), the right foot should stand.
+    assert REWARD_TERMS["gait_contact"](s, CFG)[1] == 0.5
+    # Only the scheduled swing foot off the ground pays: the left at 0.3 m.
+    assert REWARD_TERMS["swing_height"](s, CFG)[1] == pytest.approx((0.3 - 0.08) ** 2)
+    np.testing.assert_array_equal(
+        gait_stance(np.array([0.0, 0.25, 0.52, 0.55, 0.99]), 0.55),
+        [[True, True], [True, False], [True, True], [False, True], [False, True]],
+    )
+    no_clock = dataclasses.replace(s, gait_phase=None)
+    with pytest.raises(ValueError, match="need a gait clock"):
+        REWARD_TERMS["gait_contact"](no_clock, CFG)
 
 
 def test_every_term_has_a_weight() -> None:
@@ -191,6 +214,7 @@ def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
     # The opt-in terms are off by default: the paper's table is the default total.
     assert RewardTermWeights().feet_air_time == 0.0 and RewardTermWeights().orientation == 0.0
     assert RewardTermWeights().single_stance == 0.0
+    assert RewardTermWeights().gait_contact == 0.0 and RewardTermWeights().swing_height == 0.0
     expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
     assert total[0] == pytest.approx(expected, rel=1e-12)
     assert terms["termination"][1] == pytest.approx(-200.0 * dt)

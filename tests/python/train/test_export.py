@@ -8,11 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import onnx
+import onnxruntime
 import pytest
 import tgmp
 import torch
 from tgmp_train.export import ONNX_OPSET, export_onnx, read_contract, verify_export
 from tgmp_train.modules.actor_critic import ActorCritic
+from tgmp_train.runners.on_policy import load_checkpoint
 from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE
 
 
@@ -62,15 +64,40 @@ def test_contract_metadata_round_trips(actor_critic: ActorCritic, tmp_path: Path
     assert read_contract(path) == tgmp.PolicyContract.from_json(json.dumps(kuavo_contract()))
 
 
-def test_a_version_1_checkpoint_contract_exports_as_version_2_with_the_head_at_zero(
-    actor_critic: ActorCritic, tmp_path: Path
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_checkpoint_from_before_the_gait_clock_exports_and_acts_as_it_did(
+    tmp_path: Path, version: int
 ) -> None:
-    v1 = kuavo_contract()
-    v1["version"] = 1
-    del v1["head_pitch"]
-    path = export_onnx(actor_critic, v1, tmp_path / "policy.onnx")
-    contract = tgmp.Policy.load(str(path)).contract
-    assert contract == kuavo_contract() | {"head_pitch": 0.0}
+    """A checkpoint with 423-wide networks and a version-1 or -2 contract loads with zero clock
+    columns, exports as the current contract without a clock, and the exported policy's actions
+    are the old network's (onnxruntime, an independent runtime, against torch)."""
+    torch.manual_seed(1)
+    old_width = PROPRIO_DIM - tgmp.GAIT_CLOCK_DIM
+    old = ActorCritic(old_width, SCAN_SHAPE, tgmp.PRIVILEGED_DIM, NUM_ACTIONS)
+    contract = kuavo_contract()
+    contract["version"] = version
+    del contract["observation"]["gait_period_steps"]
+    if version == 1:
+        del contract["head_pitch"]
+    state = {"actor_critic": old.state_dict(), "policy_contract": contract, "num_privileged_obs": 83}
+    torch.save(state, tmp_path / "model_1.pt")
+    loaded = load_checkpoint(tmp_path / "model_1.pt")
+    assert loaded["pre_clock"]
+    new = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, tgmp.PRIVILEGED_DIM, NUM_ACTIONS)
+    new.load_state_dict(loaded["actor_critic"])
+    path = export_onnx(new, loaded["policy_contract"], tmp_path / "policy.onnx")
+    exported = tgmp.Policy.load(str(path)).contract
+    head = 0.0 if version == 1 else kuavo_contract()["head_pitch"]
+    assert exported == kuavo_contract() | {"head_pitch": head}
+    gen = np.random.default_rng(1)
+    proprio = gen.standard_normal((8, PROPRIO_DIM)).astype(np.float32)
+    proprio[:, old_width:] = 0.0
+    scan = (0.3 * gen.standard_normal((8, 63))).astype(np.float32)
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    (actions,) = session.run(None, {"proprio": proprio, "height_scan": scan})
+    with torch.no_grad():
+        expected = old.act_inference(torch.from_numpy(proprio[:, :old_width]), torch.from_numpy(scan)).numpy()
+    np.testing.assert_allclose(actions, expected, atol=1e-5)
 
 
 @pytest.mark.parametrize(
@@ -83,7 +110,8 @@ def test_a_version_1_checkpoint_contract_exports_as_version_2_with_the_head_at_z
         (lambda c: c["observation"]["frame"].reverse(), "observation term 0 is `last_action`"),
         (lambda c: c["height_scan"].update(nx=11), "`height_scan.nx` has 11 entries"),
         (lambda c: c["observation"]["frame"][0].update(bias=0.0), "unknown field `bias`"),
-        (lambda c: c.update(version=3), "contract version 3"),
+        (lambda c: c.update(version=2), "contract version 2, this runtime reads version 3"),
+        (lambda c: c["observation"].update(gait_period_steps=1), "gait_period_steps"),
     ],
 )
 def test_bad_contracts_are_refused(actor_critic: ActorCritic, tmp_path: Path, edit, message: str) -> None:

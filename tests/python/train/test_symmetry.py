@@ -122,12 +122,12 @@ def test_an_augmented_mini_batch_is_the_batch_then_its_mirror(mirrors) -> None:
         return torch.randn(*shape, generator=g)
 
     batch = MiniBatch(
-        proprio=r(b, 423), height_scan=r(b, 63), privileged=r(b, tgmp.PRIVILEGED_DIM), actions=r(b, 26),
+        proprio=r(b, 425), height_scan=r(b, 63), privileged=r(b, tgmp.PRIVILEGED_DIM), actions=r(b, 26),
         old_log_probs=r(b), old_mean=r(b, 26), old_std=r(b, 26).abs(), old_values=r(b), returns=r(b),
         advantages=r(b), expert_state=r(b, 64), next_expert_state=r(b, 64),
     )  # fmt: skip
     out = mirror_augment(batch, torch_mirrors)
-    assert out.proprio.shape == (2 * b, 423)
+    assert out.proprio.shape == (2 * b, 425)
     assert torch.equal(out.proprio[:b], batch.proprio)
     assert torch.equal(out.actions[b:], torch_mirrors["actions"](batch.actions))
     assert bool((out.old_std > 0).all()), "standard deviations are permuted, never negated"

@@ -2,7 +2,9 @@
 
 use super::config::{ObsConfig, frame_offsets};
 use super::error::ObsError;
-use super::{ACTOR_FRAME_DIM, COMMAND_DIM, HISTORY_LEN, NUM_ACTIONS, PROPRIO_DIM, SCAN_LEN};
+use super::{
+    ACTOR_FRAME_DIM, COMMAND_DIM, GAIT_CLOCK_DIM, HISTORY_LEN, NUM_ACTIONS, PROPRIO_DIM, SCAN_LEN,
+};
 
 /// The most robots one builder takes: 32 times the paper's 2,048, a 5-frame history of about
 /// 220 MB. Larger counts are refused before anything is allocated.
@@ -62,9 +64,15 @@ pub(super) fn check_array(
 /// Each robot has a ring of [`HISTORY_LEN`] scaled and clipped actor frames. [`Self::push`]
 /// appends one frame per robot (dropping the oldest), [`Self::reset`] fills the whole history
 /// of some robots with their current frame (so a reset robot sees a steady past), and
-/// [`Self::write_proprio`] writes `[O_t (oldest first), c_t]` into a caller's buffer. After
+/// [`Self::write_proprio`] writes `[O_t (oldest first), c_t, g_t]` into a caller's buffer. After
 /// construction nothing allocates. A `reset` followed by a `push` of the same frame leaves the
 /// reset robots' history unchanged, so an environment may reset some robots and then push all.
+///
+/// The gait clock counts ticks: `reset` sets a robot's count to 0 and `push` adds one to
+/// every robot's, so the observation written right after a reset is at phase 0 and each
+/// `push` advances the phase by `1 / gait_period_steps`. A caller that resets a robot does not
+/// also push its first frame (or pushes first and resets after), as the training environment
+/// and the runtime both do.
 #[derive(Debug, Clone)]
 pub struct ObservationBuilder {
     config: ObsConfig,
@@ -74,6 +82,8 @@ pub struct ObservationBuilder {
     history: Vec<f64>,
     /// The slot holding every robot's newest frame.
     newest: usize,
+    /// Ticks since each robot's reset, modulo the gait period (0 without a clock).
+    ticks: Vec<u32>,
 }
 
 impl ObservationBuilder {
@@ -96,6 +106,7 @@ impl ObservationBuilder {
             num_envs,
             history: vec![0.0; num_envs * HISTORY_LEN * ACTOR_FRAME_DIM],
             newest: HISTORY_LEN - 1,
+            ticks: vec![0; num_envs],
         })
     }
 
@@ -150,7 +161,23 @@ impl ObservationBuilder {
             let start = (env * HISTORY_LEN + self.newest) * ACTOR_FRAME_DIM;
             self.history[start..start + ACTOR_FRAME_DIM].copy_from_slice(&frame);
         }
+        let period = self.config.gait_period_steps;
+        if period > 0 {
+            for tick in &mut self.ticks {
+                *tick = (*tick + 1) % period;
+            }
+        }
         Ok(())
+    }
+
+    /// The gait phase of robot `env` in `[0, 1)`, or `None` when the config has no clock.
+    ///
+    /// # Panics
+    /// If `env` is not below [`Self::num_envs`].
+    #[must_use]
+    pub fn gait_phase(&self, env: usize) -> Option<f64> {
+        let period = self.config.gait_period_steps;
+        (period > 0).then(|| f64::from(self.ticks[env]) / f64::from(period))
     }
 
     /// Fills the whole history of robots `envs` with their current frame: row `k` of `inputs`
@@ -176,13 +203,15 @@ impl ObservationBuilder {
             {
                 slot.copy_from_slice(&frame);
             }
+            self.ticks[env] = 0;
         }
         Ok(())
     }
 
-    /// Writes `proprio = [O_t, c_t]` of every robot into `out` (`num_envs x 423`), the history
-    /// oldest frame first and the command `command` (`num_envs x 3`, `[v_x, v_y, w_z]`) scaled
-    /// and clipped.
+    /// Writes `proprio = [O_t, c_t, g_t]` of every robot into `out` (`num_envs x 425`): the
+    /// history oldest frame first, the command `command` (`num_envs x 3`, `[v_x, v_y, w_z]`)
+    /// scaled and clipped, and the gait clock `[sin 2 pi phase, cos 2 pi phase]` (zeros without
+    /// a clock).
     ///
     /// # Errors
     /// [`ObsError::Length`] for a wrong-sized buffer, [`ObsError::NonFinite`] for a bad command.
@@ -205,13 +234,18 @@ impl ObservationBuilder {
                     .copy_from_slice(&ring[slot * ACTOR_FRAME_DIM..(slot + 1) * ACTOR_FRAME_DIM]);
             }
             let cmd = &command[env * COMMAND_DIM..(env + 1) * COMMAND_DIM];
-            for ((value, c), scale) in row[HISTORY_LEN * ACTOR_FRAME_DIM..]
+            let (head, clock) = row.split_at_mut(PROPRIO_DIM - GAIT_CLOCK_DIM);
+            for ((value, c), scale) in head[HISTORY_LEN * ACTOR_FRAME_DIM..]
                 .iter_mut()
                 .zip(cmd)
                 .zip(&self.config.command_scale)
             {
                 *value = (c * scale).clamp(-clip, clip);
             }
+            let (sin, cos) = self.gait_phase(env).map_or((0.0, 0.0), |phase| {
+                (std::f64::consts::TAU * phase).sin_cos()
+            });
+            clock.copy_from_slice(&[sin, cos]);
         }
         Ok(())
     }
@@ -290,5 +324,44 @@ mod tests {
             let frame = &out[age * ACTOR_FRAME_DIM..(age + 1) * ACTOR_FRAME_DIM];
             assert!(frame.iter().all(|&x| x == expected), "age {age}: {frame:?}");
         }
+        assert_eq!(out[PROPRIO_DIM - GAIT_CLOCK_DIM..], [0.0, 0.0]);
+    }
+
+    #[test]
+    fn gait_clock_starts_at_zero_after_a_reset_and_wraps() {
+        let config = ObsConfig {
+            gait_period_steps: 4,
+            ..ObsConfig::default()
+        };
+        let mut builder = ObservationBuilder::new(config, 2).unwrap();
+        let (a, b) = (Constant::new(0.0), Constant::new(0.0));
+        let both = FrameInputs {
+            base_ang_vel: &[a.three, b.three].concat(),
+            projected_gravity: &[a.three, b.three].concat(),
+            q: &[a.joints, b.joints].concat(),
+            qdot: &[a.joints, b.joints].concat(),
+            last_action: &[a.joints, b.joints].concat(),
+        };
+        builder.reset(&[0, 1], &both).unwrap();
+        let mut out = [0.0; 2 * PROPRIO_DIM];
+        let clock = |out: &[f64], env: usize| {
+            let end = (env + 1) * PROPRIO_DIM;
+            [out[end - 2], out[end - 1]]
+        };
+        builder.write_proprio(&[0.0; 6], &mut out).unwrap();
+        assert_eq!(clock(&out, 0), [0.0, 1.0]);
+        for _ in 0..5 {
+            builder.push(&both).unwrap();
+        }
+        builder.reset(&[1], &a.inputs()).unwrap();
+        builder.write_proprio(&[0.0; 6], &mut out).unwrap();
+        assert_eq!(builder.gait_phase(0), Some(0.25));
+        let [sin, cos] = clock(&out, 0);
+        assert!(
+            (sin - 1.0).abs() < 1e-15 && cos.abs() < 1e-15,
+            "{sin} {cos}"
+        );
+        assert_eq!(builder.gait_phase(1), Some(0.0));
+        assert_eq!(clock(&out, 1), [0.0, 1.0]);
     }
 }

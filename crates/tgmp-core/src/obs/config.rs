@@ -47,6 +47,10 @@ pub struct ObsConfig {
     pub height_scan_clip: [f64; 2],
     /// Scale of the clipped height scan.
     pub height_scan_scale: f64,
+    /// Period of the gait clock in policy ticks; 0 means no clock (its two `proprio` entries
+    /// are zero). With a period `P` a robot `k` ticks after its reset is at phase
+    /// `(k mod P) / P` and sees `[sin 2 pi phase, cos 2 pi phase]`.
+    pub gait_period_steps: u32,
 }
 
 impl Default for ObsConfig {
@@ -62,6 +66,7 @@ impl Default for ObsConfig {
             clip: DEFAULT_OBS_CLIP,
             height_scan_clip: DEFAULT_HEIGHT_SCAN_CLIP,
             height_scan_scale: 1.0,
+            gait_period_steps: 0,
         }
     }
 }
@@ -97,6 +102,12 @@ impl ObsConfig {
         let [low, high] = self.height_scan_clip;
         if !(low.is_finite() && high.is_finite() && low < high) {
             return bad("height_scan_clip", "must be finite with low < high");
+        }
+        if self.gait_period_steps == 1 {
+            return bad(
+                "gait_period_steps",
+                "must be 0 (no clock) or at least 2 ticks",
+            );
         }
         Ok(())
     }
@@ -159,6 +170,17 @@ mod tests {
         assert!(matches!(
             config.validate(),
             Err(ObsError::Config { field: "clip", .. })
+        ));
+        let config = ObsConfig {
+            gait_period_steps: 1,
+            ..ObsConfig::default()
+        };
+        assert!(matches!(
+            config.validate(),
+            Err(ObsError::Config {
+                field: "gait_period_steps",
+                ..
+            })
         ));
     }
 }

@@ -24,6 +24,7 @@ FRAME_TERMS: list[tuple[str, int]]
 HISTORY_LEN: int
 HISTORY_DIM: int
 COMMAND_DIM: int
+GAIT_CLOCK_DIM: int
 PROPRIO_DIM: int
 SCAN_SHAPE: tuple[int, int]
 SCAN_LEN: int
@@ -89,7 +90,7 @@ class RobotModel:
         """points (P, 3) fixed to `links` (P names), q (n,) or (N, n) -> (N, P, 3) in the root frame."""
 
 class ObservationBuilder:
-    """Actor observations of N robots: scaled frames, a 5-frame history and proprio (N, 423)."""
+    """Actor observations of N robots: scaled frames, a 5-frame history, a gait clock and proprio (N, 425)."""
 
     def __init__(
         self,
@@ -105,12 +106,16 @@ class ObservationBuilder:
         clip: float = 100.0,
         height_scan_clip: tuple[float, float] = (-1.5, 0.5),
         height_scan_scale: float = 1.0,
+        gait_period_steps: int = 0,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...
     @property
     def config(self) -> dict[str, Any]:
-        """The scales and clips (q0, *_scale, command_scale, clip, height_scan_clip, height_scan_scale)."""
+        """The scales and clips (q0, *_scale, command_scale, clip, height_scan_clip, height_scan_scale) and
+        gait_period_steps."""
+    def gait_phase(self) -> npt.NDArray[np.float64] | None:
+        """(N,) gait phase in [0, 1) each robot's next proprio row encodes; None without a clock."""
     def push(
         self,
         base_ang_vel: ArrayF,
@@ -131,7 +136,7 @@ class ObservationBuilder:
     ) -> None:
         """Fills the history of robots env_ids (M) with their frame: arrays of M rows."""
     def proprio(self, command: ArrayF, out: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float64]:
-        """command (N, 3) -> proprio (N, 423) = [history oldest first, scaled command]; into `out`."""
+        """command (N, 3) -> proprio (N, 425) = [history oldest first, scaled command, clock]; into `out`."""
     def height_scan(self, raw: ArrayF, out: npt.NDArray[np.float64] | None = None) -> npt.NDArray[np.float64]:
         """raw (N, 9, 7) or (N, 63) terrain z minus base z -> clipped, scaled (N, 63); into `out`."""
 
@@ -421,7 +426,7 @@ class Policy:
     ) -> dict[str, object]:
         """The Kuavo 4Pro default contract with uniform gains."""
     def run(self, proprio: ArrayF, height_scan: ArrayF) -> npt.NDArray[np.float32]:
-        """Actions (B, 26) float32 for `proprio` (B, 423) and `height_scan` (B, 63)."""
+        """Actions (B, 26) float32 for `proprio` (B, 425) and `height_scan` (B, 63)."""
 
 # --- the policy contract (tgmp.PolicyContract) ---
 
@@ -455,12 +460,13 @@ class PolicyContract:
         clip: float = ...,
         height_scan_clip: Sequence[float] = ...,
         height_scan_scale: float = 1.0,
+        gait_period_steps: int = 0,
     ) -> None:
         """The contract of a policy trained with these values (ObservationBuilder.config fits the
         observation keywords); the layout's values come from Rust. Not validated."""
     @staticmethod
     def from_json(text: str) -> PolicyContract:
-        """Parses the JSON (version 1 reads with head_pitch 0). Raises ContractError. Not validated."""
+        """Parses the JSON (CONTRACT_VERSION only). Raises ContractError. Not validated."""
     def to_json(self) -> str:
         """The JSON text of the current version."""
     def validate(self) -> None:
@@ -494,6 +500,9 @@ class PolicyContract:
     def policy_dt(self) -> float: ...
     @property
     def head_pitch(self) -> float: ...
+    @property
+    def gait_period_steps(self) -> int:
+        """Period of the gait clock in policy ticks (0: none)."""
     def __eq__(self, other: object) -> bool: ...
 
 # --- the robot side of the runtime's services (tgmp.RobotLink) ---

@@ -437,3 +437,41 @@ fn consecutive_missed_deadlines_damp() {
     assert!(status.active_faults & fault::DEADLINE_MISSED != 0);
     assert_eq!(status.deadline_misses, u64::from(3 * (n - 1) + n));
 }
+
+#[test]
+fn the_gait_clock_starts_at_phase_zero_when_the_policy_takes_over() {
+    let cfg = config(true, StaleMapAction::Stand);
+    let mut c = contract();
+    c.observation.gait_period_steps = 4;
+    let limits = kuavo_limits();
+    let fixed = Fixed {
+        action: [0.0; NUM_ACTIONS],
+        calls: 0,
+    };
+    let mut ctl = Controller::new(&cfg, &c, limits, fixed).unwrap();
+    let mut clocks = Vec::new();
+    let mut t = 0;
+    while clocks.len() < 6 {
+        t += DT_NS;
+        ctl.on_state(&state(t), t);
+        ctl.on_map(&flat_map(), t);
+        if let Some(io) = ctl.tick(t, DT).policy_io {
+            clocks.push([io.proprio[PROPRIO_DIM - 2], io.proprio[PROPRIO_DIM - 1]]);
+        }
+        assert!(t < 100 * DT_NS, "the policy never took over");
+    }
+    let expected = [
+        [0.0, 1.0],
+        [1.0, 0.0],
+        [0.0, -1.0],
+        [-1.0, 0.0],
+        [0.0, 1.0],
+        [1.0, 0.0],
+    ];
+    for (k, (got, want)) in clocks.iter().zip(expected).enumerate() {
+        assert!(
+            (got[0] - want[0]).abs() < 1e-6 && (got[1] - want[1]).abs() < 1e-6,
+            "tick {k}: {got:?}, expected {want:?}"
+        );
+    }
+}

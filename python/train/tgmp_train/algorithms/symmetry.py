@@ -225,8 +225,9 @@ class Mirrors:
 
     Attributes:
         actions: (26,) the action a (= joint targets around q0).
-        proprio: (423,) ``[O_t, c_t]``: each of the 5 frames by its terms, the command as
-            ``(v_x, -v_y, -w_z)``.
+        proprio: (425,) ``[O_t, c_t, g_t]``: each of the 5 frames by its terms, the command as
+            ``(v_x, -v_y, -w_z)``, the gait clock negated (the mirrored gait is half a period on:
+            the right leg does what the left did).
         height_scan: (63,) the 9 x 7 scan reflected along y (the pattern is centred on the base).
         privileged: (P,) the critic's privileged terms by their rules (world-frame vectors are
             reflected in the world's x-z plane, exact for a robot heading along x).
@@ -256,7 +257,8 @@ def kuavo_mirrors(urdf: Path | None = None) -> Mirrors:
     joints = joint_mirror(urdf)
     frame = _by_rules(list(tgmp.FRAME_TERMS), _FRAME_RULES, joints)
     command = SignedPermutation(np.arange(3), np.array([1.0, -1.0, -1.0]))
-    proprio = SignedPermutation.concat([frame] * tgmp.HISTORY_LEN + [command])
+    clock = SignedPermutation(np.arange(tgmp.GAIT_CLOCK_DIM), -np.ones(tgmp.GAIT_CLOCK_DIM))
+    proprio = SignedPermutation.concat([frame] * tgmp.HISTORY_LEN + [command, clock])
     nx, ny = tgmp.SCAN_SHAPE
     grid = np.arange(nx * ny).reshape(nx, ny)[:, ::-1].reshape(-1)
     scan = SignedPermutation(grid.copy(), np.ones(nx * ny))

@@ -298,6 +298,15 @@ class RewardTermWeights:
     a step lasts `air_time_target`; 0 = off)."""
     orientation: float = term(0.0, "reg")
     """Opt-in, not in the paper: |g_xy|^2 of the projected gravity (0 = off)."""
+    gait_contact: float = term(0.0, "reg")
+    """Opt-in, not in the paper, needs the gait clock (`EnvConfig.gait_period_steps`): the
+    fraction of the feet whose contact matches the clock's schedule (a foot is in stance for the
+    first `stance_fraction` of its phase, the right foot half a period after the left;
+    unitree_rl_gym's contact term; 0 = off)."""
+    swing_height: float = term(0.0, "reg")
+    """Opt-in, not in the paper, needs the gait clock: sum over the feet the schedule swings and
+    that are off the ground of (h_foot - swing_height)^2, m^2 (unitree_rl_gym's swing-height
+    term; weight negative; 0 = off)."""
 
 
 @dataclass
@@ -322,6 +331,10 @@ class RewardConfig:
     """Swing duration at which the feet-air-time term turns positive, s."""
     moving_command: float = 0.1
     """Commanded planar speed above which the robot is asked to step, m/s."""
+    stance_fraction: float = 0.55
+    """Part of each foot's gait phase scheduled for stance (the `gait_contact` and `swing_height` terms)."""
+    swing_height: float = 0.08
+    """Sole height above the terrain the `swing_height` term asks of a swinging foot, m."""
     style_weight: float = 0.0
     """Weight of the style reward hook (set by the training code together with the hook)."""
 
@@ -456,6 +469,11 @@ class EnvConfig:
     """Terminations."""
     reference_init: ReferenceInitConfig = field(default_factory=ReferenceInitConfig)
     """Reference state initialisation of training resets (off by default)."""
+    gait_period_steps: int = 0
+    """Opt-in, not in the paper: period of the gait clock in policy steps (40 = 0.8 s at 50 Hz),
+    which the observation builder adds to `proprio` as [sin, cos] of the phase and the policy
+    contract carries to the runtime; 0 = no clock (the two entries are zero: the paper's
+    observation)."""
     evaluation: EvalConfig = field(default_factory=EvalConfig)
     """Success-rate protocol (used when the environment is built with `evaluation=True`)."""
 

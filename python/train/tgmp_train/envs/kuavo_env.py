@@ -116,7 +116,14 @@ class KuavoEnv:
         self.kinematics = tgmp.RobotModel.from_urdf(str(cfg.robot.urdf))
         self.expert_builder = tgmp.ExpertStateBuilder(self.kinematics)
         self.scanner = tgmp.HeightScanner()
-        self.observation = ObservationPath(self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64))
+        weights = cfg.rewards.weights
+        if cfg.gait_period_steps == 0 and (weights.gait_contact != 0.0 or weights.swing_height != 0.0):
+            raise ValueError(
+                "the gait_contact and swing_height rewards need a gait clock: set EnvConfig.gait_period_steps"
+            )
+        self.observation = ObservationPath(
+            self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64), cfg.gait_period_steps
+        )
         self._terrain_floor = self.grid.terrain.bounds[0][2]
         self._foot = tgmp.FootGeometry.kuavo()
         ri = cfg.reference_init
@@ -484,6 +491,8 @@ class KuavoEnv:
             feet_contact_time=self.feet_contact_time,
             non_foot_contact=self.non_foot_contact,
             terminated=terminated,
+            feet_height=self.feet_height,
+            gait_phase=self.gait_phase,
         )
 
     # ---------------------------------------------------------------------------------- resets
@@ -637,10 +646,12 @@ class KuavoEnv:
         proprio, scan = self.observation.observe(
             frame, self.commands, raw + self._noise(dr.noise_height, raw.shape)
         )
+        self.gait_phase = self.observation.gait_phase()
         critic = np.concatenate([proprio, scan, scale_privileged(self._privileged())], axis=1)
         return EnvObs(
             actor=self._tensor(proprio[:, :HISTORY_DIM]),
-            command=self._tensor(proprio[:, HISTORY_DIM:]),
+            command=self._tensor(proprio[:, HISTORY_DIM : HISTORY_DIM + tgmp.COMMAND_DIM]),
+            gait_clock=self._tensor(proprio[:, HISTORY_DIM + tgmp.COMMAND_DIM :]),
             height_scan=self._tensor(scan),
             critic=self._tensor(critic),
             expert_state=self._tensor(self._expert_state() if expert is None else expert),

@@ -4,7 +4,8 @@ The actor's inputs are built by `tgmp.ObservationBuilder`, the runtime's own cod
 the runtime feeds it at every policy tick (docs/specification.md section 2): one frame
 [base angular velocity, projected gravity, q, qdot, last action] per tick, the history of a robot
 that starts an episode filled with its first frame, the velocity command and the raw height scan
-(terrain z minus base z) scaled and clipped by the builder. `ObservationPath.observe` takes those
+(terrain z minus base z) scaled and clipped by the builder, and the builder's gait clock (zeros unless
+the environment sets a gait period). `ObservationPath.observe` takes those
 inputs and nothing else, so the parity test (tests/python/test_parity.py) can feed it the states,
 maps and commands of a runtime log and compare with what the runtime logged.
 """
@@ -35,23 +36,25 @@ class EnvObs:
         actor: (N, 420) the actor's history O_t = [o_{t-4} .. o_t], scaled and clipped by
             `tgmp.ObservationBuilder` (docs/specification.md section 2; the runtime's own code).
         command: (N, 3) velocity command c_t = [v_x, v_y, w_z] as the policy sees it (scaled).
+        gait_clock: (N, 2) g_t = [sin, cos] of the gait phase (zeros without a clock).
         height_scan: (N, 63) height scan (`tgmp.HeightScanner.scan`: terrain z minus base z, plus
             observation noise), clipped and scaled by `ObservationBuilder.height_scan`, row-major
             (9 x 7, x first).
-        critic: (N, 420 + 3 + 63 + PRIVILEGED_DIM) [O_t, c_t, h_t, privileged extras].
+        critic: (N, 425 + 63 + PRIVILEGED_DIM) [O_t, c_t, g_t, h_t, privileged extras].
         expert_state: (N, 64) s_t = [q, qdot, p_ee (4 x 3, root frame)].
     """
 
     actor: torch.Tensor
     command: torch.Tensor
+    gait_clock: torch.Tensor
     height_scan: torch.Tensor
     critic: torch.Tensor
     expert_state: torch.Tensor
 
     @property
     def proprio(self) -> torch.Tensor:
-        """(N, 423) the exported policy's `proprio` input [O_t, c_t] (docs/specification.md section 5)."""
-        return torch.cat([self.actor, self.command], dim=1)
+        """(N, 425) the exported policy's `proprio` input [O_t, c_t, g_t] (docs/specification.md s. 5)."""
+        return torch.cat([self.actor, self.command, self.gait_clock], dim=1)
 
 
 @dataclass
@@ -86,15 +89,22 @@ class ObservationPath:
     Args:
         num_envs: Number of robots.
         q0: (26,) the default joint positions the builder subtracts, rad.
+        gait_period_steps: Period of the builder's gait clock in ticks (0: no clock).
     """
 
-    def __init__(self, num_envs: int, q0: np.ndarray) -> None:
-        self.builder = tgmp.ObservationBuilder(num_envs, q0=np.asarray(q0, dtype=np.float64))
+    def __init__(self, num_envs: int, q0: np.ndarray, gait_period_steps: int = 0) -> None:
+        self.builder = tgmp.ObservationBuilder(
+            num_envs, q0=np.asarray(q0, dtype=np.float64), gait_period_steps=gait_period_steps
+        )
         self._restart = np.zeros(0, dtype=np.int64)
 
     def restart(self, ids: np.ndarray) -> None:
         """Robots ``ids`` start an episode: their history is filled with their next frame."""
         self._restart = np.union1d(self._restart, ids)
+
+    def gait_phase(self) -> np.ndarray | None:
+        """(N,) the gait phase in [0, 1) the last `observe` encoded, None without a clock."""
+        return self.builder.gait_phase()
 
     def observe(
         self, frame: ActorFrame, command: np.ndarray, raw_scan: np.ndarray
@@ -107,7 +117,7 @@ class ObservationPath:
             raw_scan: (N, 63) or (N, 9, 7) terrain z minus base z, m.
 
         Returns:
-            proprio: (N, 423) float64 [O_t, c_t] as the exported policy's `proprio` input.
+            proprio: (N, 425) float64 [O_t, c_t, g_t] as the exported policy's `proprio` input.
             height_scan: (N, 63) float64 scaled and clipped scan.
         """
         arrays = frame.arrays()

@@ -4,7 +4,7 @@ Run ``MUJOCO_GL=egl python -m tgmp_train.envs.render --out rollout.mp4`` (Mesa's
 headless CPU machine; OSMesa is not installed here). A path ending in ``.mp4`` is encoded with the
 ffmpeg binary of the optional `imageio-ffmpeg` package (extra ``tgmp-train[render]``); any other
 path is a folder that receives ``frame_00000.png`` ... (Pillow). The camera tracks robot 0.
-Actions are zero (the robot holds q0) unless a TorchScript policy taking the (N, 423) proprio and
+Actions are zero (the robot holds q0) unless a TorchScript policy taking the (N, 425) proprio and
 (N, 63) height scan is given.
 """
 
@@ -55,7 +55,7 @@ def render_rollout(env: KuavoEnv, seconds: float, width: int, height: int, polic
         seconds: Rollout length, s.
         width: Frame width, pixels.
         height: Frame height, pixels.
-        policy: Optional callable (proprio (N, 423), height_scan (N, 63)) -> (N, 26) tensor.
+        policy: Optional callable (proprio (N, 425), height_scan (N, 63)) -> (N, 26) tensor.
 
     Returns:
         Frames, each (height, width, 3) uint8.

@@ -49,6 +49,9 @@ class StepState:
         feet_contact_time: (N, 2) how long each foot has been in contact, s (0 in the air).
         non_foot_contact: (N,) whether a non-foot body touched the terrain during the step.
         terminated: (N,) reset by a termination (not a time-out).
+        feet_height: (N, 2) sole-centre height above the terrain below it, m (inf above a gap).
+        gait_phase: (N,) the gait phase in [0, 1) of the observation the action was chosen on,
+            None without a gait clock.
     """
 
     base_lin_vel: np.ndarray
@@ -74,6 +77,8 @@ class StepState:
     feet_contact_time: np.ndarray
     non_foot_contact: np.ndarray
     terminated: np.ndarray
+    feet_height: np.ndarray
+    gait_phase: np.ndarray | None = None
 
 
 RewardFn = Callable[[StepState, RewardConfig], np.ndarray]
@@ -184,6 +189,35 @@ def reward_single_stance(s: StepState, cfg: RewardConfig) -> np.ndarray:
     return np.minimum(np.min(in_mode, axis=1), cfg.air_time_target) * single * moving
 
 
+def gait_stance(phase: np.ndarray, stance_fraction: float) -> np.ndarray:
+    """(N, 2) whether the gait clock schedules each foot (left, right) for stance: the left foot's
+    phase is the clock's, the right foot's half a period later, and a foot stands for the first
+    `stance_fraction` of its phase."""
+    legs = np.stack([phase, (phase + 0.5) % 1.0], axis=1)
+    return legs < stance_fraction
+
+
+def _stance(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    if s.gait_phase is None:
+        raise ValueError(
+            "the gait_contact and swing_height terms need a gait clock: set EnvConfig.gait_period_steps"
+        )
+    return gait_stance(s.gait_phase, cfg.stance_fraction)
+
+
+def reward_gait_contact(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """mean_feet 1[contact == stance scheduled by the gait clock]."""
+    return np.mean(s.foot_contact == _stance(s, cfg), axis=1)
+
+
+def reward_swing_height(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """sum_feet (h_foot - swing_height)^2 * 1[swing scheduled] * 1[off the ground], m^2 (the
+    height capped at 1 m, so a foot above a gap costs a bounded amount)."""
+    swing = ~_stance(s, cfg) & ~s.foot_contact
+    err = (np.minimum(s.feet_height, 1.0) - cfg.swing_height) ** 2
+    return np.sum(err * swing, axis=1)
+
+
 def reward_orientation(s: StepState, cfg: RewardConfig) -> np.ndarray:
     """|g_xy|^2: the squared tilt of the base, from the projected gravity."""
     return np.sum(s.projected_gravity[:, :2] ** 2, axis=1)
@@ -208,6 +242,8 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "feet_air_time": reward_feet_air_time,
     "single_stance": reward_single_stance,
     "orientation": reward_orientation,
+    "gait_contact": reward_gait_contact,
+    "swing_height": reward_swing_height,
 }
 
 

@@ -30,7 +30,7 @@ class PolicyFn(Protocol):
         """Actions for a batch of observations.
 
         Args:
-            proprio: ``[O_t, c_t]``, shape (B, 423), float32.
+            proprio: ``[O_t, c_t, g_t]``, shape (B, 425), float32.
             height_scan: Flattened 9 x 7 scan, shape (B, 63), float32.
 
         Returns:
@@ -40,7 +40,7 @@ class PolicyFn(Protocol):
 
 
 class _NumpyPolicy:
-    """A numpy function ``(proprio (B, 423), height_scan (B, 63)) -> (B, 26)`` as a :class:`PolicyFn`."""
+    """A numpy function ``(proprio (B, 425), height_scan (B, 63)) -> (B, 26)`` as a :class:`PolicyFn`."""
 
     def __init__(self, run: Callable[[np.ndarray, np.ndarray], Any]) -> None:
         self._run = run

@@ -36,7 +36,7 @@ class EvalObservations(Protocol):
 
     @property
     def proprio(self) -> torch.Tensor:
-        """``[O_t, c_t]``, shape (N, 423)."""
+        """``[O_t, c_t, g_t]``, shape (N, 425)."""
         ...
 
     height_scan: torch.Tensor

@@ -2,11 +2,11 @@
 
 Actor input: the terrain embedding ``f_cnn^p(h_t)`` of the 9 x 7 scan (the same architecture as the
 T-GMP CVAE's terrain CNN, :class:`tgmp_train.modules.cvae.TerrainEncoder`), joined with
-``[O_t, c_t]`` (423) and, for the privileged experts only, the privileged observations. The actor
+``[O_t, c_t, g_t]`` (425) and, for the privileged experts only, the privileged observations. The actor
 MLP [512, 256, 128] (ELU) outputs the action mean; the standard deviation is a learnable
 per-joint parameter (state independent).
 
-Critic input: ``[O_t, c_t]``, the raw height scan (63) and the privileged observations; MLP
+Critic input: ``[O_t, c_t, g_t]``, the raw height scan (63) and the privileged observations; MLP
 [512, 256, 128] (ELU) to one value. The privileged observations arrive in SI units (torques,
 contact forces, accelerations): they are standardised by running statistics
 (:meth:`ActorCritic.update_normalization`, called by the runner on every rollout step) wherever
@@ -52,7 +52,7 @@ class Actor(nn.Module):
     """The policy mean: height-scan CNN + MLP.
 
     Args:
-        proprio_dim: Size of ``[O_t, c_t]`` (423).
+        proprio_dim: Size of ``[O_t, c_t, g_t]`` (425).
         scan_shape: Height-scan grid (9, 7).
         privileged_dim: Privileged inputs of the actor (0 for the deployable policy).
         num_actions: Action size (26).
@@ -85,7 +85,7 @@ class Actor(nn.Module):
         """Action mean.
 
         Args:
-            proprio: ``[O_t, c_t]``, shape (B, 423).
+            proprio: ``[O_t, c_t, g_t]``, shape (B, 425).
             height_scan: Flattened scan, shape (B, 63).
             privileged: Privileged observations, shape (B, P); used only when the actor has
                 ``privileged_dim > 0``.
@@ -105,7 +105,7 @@ class ActorCritic(nn.Module):
     """Gaussian actor and value critic.
 
     Args:
-        proprio_dim: Size of ``[O_t, c_t]`` (423).
+        proprio_dim: Size of ``[O_t, c_t, g_t]`` (425).
         scan_shape: Height-scan grid (9, 7); the critic takes the flattened scan.
         privileged_dim: Size P of the privileged observations (critic input).
         num_actions: Action size (26).
@@ -203,7 +203,7 @@ class ActorCritic(nn.Module):
         """The action distribution.
 
         Args:
-            proprio: (B, 423). height_scan: (B, 63). privileged: (B, P).
+            proprio: (B, 425). height_scan: (B, 63). privileged: (B, P).
 
         Returns:
             A diagonal Gaussian with batch shape (B, 26).
@@ -222,7 +222,7 @@ class ActorCritic(nn.Module):
         """Deterministic action (the mean), as deployed.
 
         Args:
-            proprio: (B, 423). height_scan: (B, 63). privileged: (B, P), privileged experts only.
+            proprio: (B, 425). height_scan: (B, 63). privileged: (B, P), privileged experts only.
 
         Returns:
             Actions, shape (B, 26).
@@ -235,7 +235,7 @@ class ActorCritic(nn.Module):
         """State value.
 
         Args:
-            proprio: (B, 423). height_scan: (B, 63). privileged: (B, P).
+            proprio: (B, 425). height_scan: (B, 63). privileged: (B, P).
 
         Returns:
             Values, shape (B,).

@@ -2,7 +2,7 @@
 
 :class:`KuavoVecEnv` only re-packs what :class:`~tgmp_train.envs.KuavoEnv` returns:
 
-- ``proprio`` = ``EnvObs.proprio`` (N, 423), ``height_scan`` (N, 63), ``expert_state`` (N, 64);
+- ``proprio`` = ``EnvObs.proprio`` (N, 425), ``height_scan`` (N, 63), ``expert_state`` (N, 64);
 - ``privileged`` = the privileged extras at the end of ``EnvObs.critic`` (N, ``PRIVILEGED_DIM``)
   (the critic network takes ``proprio`` and the scan itself);
 - ``reward`` = the environment's total, whose term table was scaled by the group weights

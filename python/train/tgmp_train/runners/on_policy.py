@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tgmp
 import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
@@ -45,6 +46,7 @@ from tgmp_train.algorithms.symmetry import Mirrors
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.runners.protocol import (
     EXPERT_STATE_DIM,
+    GAIT_CLOCK_DIM,
     NUM_ACTIONS,
     PROPRIO_DIM,
     SCAN_DIM,
@@ -101,9 +103,42 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return max(found)[1] if found else None
 
 
+#: The ``proprio`` width a checkpoint records (``layout``); checkpoints without the entry predate
+#: the gait clock and had ``[O_t, c_t]`` only.
+CHECKPOINT_LAYOUT = {"proprio_dim": PROPRIO_DIM}
+
+#: The first layers that read ``proprio`` (its columns first) in an ``ActorCritic``.
+_PROPRIO_LAYERS = ("actor.net.0.weight", "critic.0.weight")
+
+
+def _upgrade_pre_clock(state: dict) -> None:
+    """Widens the networks of a checkpoint from before the gait clock to today's ``proprio``: the
+    clock's columns start at zero, so the networks compute what they did, and its stored policy
+    contract (version 1 or 2) becomes the current version without a clock. Marks it ``pre_clock``."""
+    weights = state.get("actor_critic")
+    if "layout" in state or not isinstance(weights, dict):
+        return
+    old = PROPRIO_DIM - GAIT_CLOCK_DIM
+    for name in _PROPRIO_LAYERS:
+        w = weights.get(name)
+        if isinstance(w, torch.Tensor) and w.dim() == 2 and w.shape[1] > old:
+            clock = w.new_zeros(w.shape[0], GAIT_CLOCK_DIM)
+            weights[name] = torch.cat([w[:, :old], clock, w[:, old:]], dim=1)
+    contract = state.get("policy_contract")
+    if isinstance(contract, dict) and contract.get("version") in (1, 2):
+        # Version 1 training held the simulated head at 0; neither version had a clock.
+        contract.setdefault("head_pitch", 0.0)
+        if isinstance(contract.get("observation"), dict):
+            contract["observation"]["gait_period_steps"] = 0
+        contract["version"] = tgmp.CONTRACT_VERSION
+    state["pre_clock"] = True
+
+
 def load_checkpoint(path: Path, device: torch.device | str = "cpu") -> dict:
     """Reads a checkpoint, plain or xz-compressed, as tensors and plain containers only
-    (``weights_only``: a checkpoint that would run code is refused).
+    (``weights_only``: a checkpoint that would run code is refused). A checkpoint from before the
+    gait clock joined ``proprio`` comes back with zero clock columns in its networks' first
+    layers and ``pre_clock`` set (it can warm-start a run or be evaluated, not resumed).
 
     Args:
         path: ``model_<iteration>.pt`` or ``model_<iteration>.pt.xz``.
@@ -118,8 +153,12 @@ def load_checkpoint(path: Path, device: torch.device | str = "cpu") -> dict:
     """
     if path.suffix == ".xz":
         with lzma.open(path, "rb") as f:
-            return torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
-    return torch.load(path, map_location=device, weights_only=True)
+            state = torch.load(io.BytesIO(f.read()), map_location=device, weights_only=True)
+    else:
+        state = torch.load(path, map_location=device, weights_only=True)
+    if isinstance(state, dict):
+        _upgrade_pre_clock(state)
+    return state
 
 
 def git_commit() -> str:
@@ -512,6 +551,7 @@ class OnPolicyRunner:
         path.parent.mkdir(parents=True, exist_ok=True)
         env_state = getattr(self.env, "state_dict", None)
         state = {
+            "layout": CHECKPOINT_LAYOUT,
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "wall_time": self.wall_time,
@@ -538,6 +578,7 @@ class OnPolicyRunner:
         last = self.history[-1] if self.history else {}
         manifest = {
             "checkpoint": checkpoint.name,
+            "layout": CHECKPOINT_LAYOUT,
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "wall_time_s": self.wall_time,
@@ -595,8 +636,15 @@ class OnPolicyRunner:
         Raises:
             FileNotFoundError: No such file.
             KeyError: The checkpoint lacks the discriminator this runner trains.
+            ValueError: The checkpoint predates the gait clock (its optimiser state has the old
+                shapes): continue it with ``--runner.init-from`` instead.
         """
         state = load_checkpoint(path, self.device)
+        if state.get("pre_clock"):
+            raise ValueError(
+                f"{path} predates the gait clock in proprio ({PROPRIO_DIM - GAIT_CLOCK_DIM} wide): "
+                "it cannot be resumed, start a run from it with --runner.init-from"
+            )
         self.actor_critic.load_state_dict(state["actor_critic"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.learning_rate = float(state["learning_rate"])

@@ -10,7 +10,7 @@ Shapes use N for the number of parallel robots. Every tensor is ``torch.float32`
 
 Sizes (docs/specification.md sections 2 and 5):
 
-- ``proprio`` (N, 423): the actor history ``O_t = [o_{t-4} .. o_t]`` (5 x 84, oldest first) then the
+- ``proprio`` (N, 425): the actor history ``O_t = [o_{t-4} .. o_t]`` (5 x 84, oldest first) then the
   velocity command ``c_t = [v_x, v_y, w_z]`` (3); already scaled and clipped as the exported
   contract says (the runtime builds exactly the same vector).
 - ``height_scan`` (N, 63): the 9 x 7 scan flattened row-major (x index first), terrain z minus base
@@ -39,7 +39,9 @@ ACTOR_FRAME_DIM: int = tgmp.ACTOR_FRAME_DIM
 HISTORY_LEN: int = tgmp.HISTORY_LEN
 #: The velocity command c_t.
 COMMAND_DIM: int = tgmp.COMMAND_DIM
-#: The actor's proprioceptive input [O_t, c_t].
+#: The gait clock g_t [sin, cos] of the gait phase (zeros for a policy without one).
+GAIT_CLOCK_DIM: int = tgmp.GAIT_CLOCK_DIM
+#: The actor's proprioceptive input [O_t, c_t, g_t].
 PROPRIO_DIM: int = tgmp.PROPRIO_DIM
 #: Height-scan grid (x points, y points).
 SCAN_SHAPE: tuple[int, int] = tuple(tgmp.SCAN_SHAPE)  # type: ignore[assignment]
@@ -59,7 +61,7 @@ class Observations:
     """One batch of observations.
 
     Attributes:
-        proprio: Actor input ``[O_t, c_t]``, shape (N, 423).
+        proprio: Actor input ``[O_t, c_t, g_t]``, shape (N, 425).
         height_scan: Height scan, shape (N, 63).
         privileged: Critic extras, shape (N, P).
         expert_state: AMP state ``s_t``, shape (N, 64).

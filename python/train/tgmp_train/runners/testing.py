@@ -2,7 +2,7 @@
 
 **For tests and smoke runs of the training code only: it is not a robot and not a physics
 simulation.** It lets the runner, PPO, the discriminator and the export be exercised in seconds
-without MuJoCo, with observations of the real sizes (423, 63, 64) and a task that PPO can learn:
+without MuJoCo, with observations of the real sizes (425, 63, 64) and a task that PPO can learn:
 
 - 26 "joints" follow first-order dynamics towards the targets ``q0 + action_scale * a``;
 - a fixed linear map of ``q - q0`` gives a planar "base velocity" ``(v_x, v_y, w_z)`` that should
@@ -24,6 +24,7 @@ import torch
 from tgmp_train.runners.protocol import (
     ACTOR_FRAME_DIM,
     COMMAND_DIM,
+    GAIT_CLOCK_DIM,
     HISTORY_LEN,
     NUM_ACTIONS,
     SCAN_DIM,
@@ -126,7 +127,8 @@ class LinearTrackingEnv:
         return torch.cat([self.q, self.qdot, ee], dim=-1)
 
     def _obs(self) -> Observations:
-        proprio = torch.cat([self.history.flatten(start_dim=1), self.command], dim=-1)
+        clock = torch.zeros(self.num_envs, GAIT_CLOCK_DIM)
+        proprio = torch.cat([self.history.flatten(start_dim=1), self.command, clock], dim=-1)
         scan = self.step_height[:, None].expand(-1, SCAN_DIM).clone()
         privileged = torch.cat([self._velocity(), self.step_height[:, None]], dim=-1)
         state = self._expert_state()

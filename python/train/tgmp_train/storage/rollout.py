@@ -18,7 +18,7 @@ class MiniBatch:
     """A shuffled subset of the buffer, flattened over (T, N) to B rows.
 
     Attributes:
-        proprio: (B, 423). height_scan: (B, 63). privileged: (B, P).
+        proprio: (B, 425). height_scan: (B, 63). privileged: (B, P).
         actions: (B, 26). old_log_probs: (B,). old_mean: (B, 26). old_std: (B, 26).
         old_values: (B,). returns: (B,). advantages: (B,), normalised over the whole buffer.
         expert_state: ``s_t``, (B, 64). next_expert_state: ``s_t+1``, (B, 64).
@@ -44,7 +44,7 @@ class RolloutStorage:
     Args:
         num_steps: T, policy steps per robot and iteration (24 in the paper).
         num_envs: N.
-        proprio_dim: Actor proprioceptive input size (423).
+        proprio_dim: Actor proprioceptive input size (425).
         scan_dim: Flattened height-scan size (63).
         privileged_dim: Critic extras size P.
         state_dim: AMP state size (64).
