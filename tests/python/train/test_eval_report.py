@@ -172,6 +172,7 @@ def export_tiny(
     policy_dt: float = 0.02,
     q0: list[float] | None = None,
     action_scale: float = 0.25,
+    gait: int = 0,
 ) -> Path:
     tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
     from tgmp_train.export import export_onnx
@@ -181,6 +182,7 @@ def export_tiny(
     data["policy_dt"] = policy_dt
     if q0 is not None:
         data["q0"] = [float(v) for v in q0]
+    data["observation"]["gait_period_steps"] = gait
     return export_onnx(model, data, path)
 
 
@@ -402,6 +404,9 @@ def test_report_command_through_the_real_environment(tmp_path: Path) -> None:
     slow = export_tiny(tiny_actor_critic(4), tmp_path / "slow.onnx", 0.01, q0, scale)
     with pytest.raises(PolicySourceError, match="policy_dt"):
         main(["--policies", str(slow), *common])
+    clocked = export_tiny(tiny_actor_critic(4), tmp_path / "clocked.onnx", q0=q0, action_scale=scale, gait=40)
+    with pytest.raises(PolicySourceError, match="gait_period_steps = 40, the environment uses 0"):
+        main(["--policies", str(clocked), *common])
 
 
 def test_bad_inputs_are_named_errors(tmp_path: Path) -> None:

@@ -62,6 +62,21 @@ def test_the_trained_environment_comes_from_the_run_manifest(tmp_path: Path) -> 
     assert run_env_config(tmp_path / "policy.onnx") is None
 
 
+def test_an_exported_policy_brings_its_gait_clock(tmp_path: Path) -> None:
+    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
+    from tgmp_train.export import export_onnx
+    from tgmp_train.modules.actor_critic import ActorCritic
+    from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE
+
+    contract = tgmp.Policy.contract_template(100.0, 2.0, 0.25)
+    contract["observation"]["gait_period_steps"] = 40
+    model = ActorCritic(
+        PROPRIO_DIM, SCAN_SHAPE, 4, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,)
+    )
+    policy = export_onnx(model, contract, tmp_path / "clocked.onnx")
+    assert _env_config(WalkingEvalConfig(policy=policy, trials=2)).gait_period_steps == 40
+
+
 def test_a_manifest_from_another_version_is_refused_with_the_way_out(tmp_path: Path) -> None:
     checkpoint = _run_dir(tmp_path, {"num_envs": 8, "retired_field": 1})
     with pytest.raises(RunManifestError, match="retired_field.*--no-env-from-run"):

@@ -328,8 +328,9 @@ def _read_mapping(path: Path) -> dict[str, Any]:
 def _check_contract(path: Path, env: Any) -> None:
     """Refuses an ONNX policy whose contract disagrees with the environment it is about to run in.
 
-    Checks the control period, the action scale and the default pose (the quantities that change what an
-    action means); the runtime checks the full contract.
+    Checks the control period, the action scale, the default pose (the quantities that change what an
+    action means) and the gait clock's period (what the policy reads as its phase); the runtime checks
+    the full contract.
     """
     if path.suffix != ".onnx":
         return
@@ -345,6 +346,10 @@ def _check_contract(path: Path, env: Any) -> None:
     checks = [("policy_dt", contract.policy_dt, getattr(env, "dt", None))]
     checks.append(("action_scale", contract.action_scale, getattr(inner, "action_scale", None)))
     checks.append(("q0", contract.q0, getattr(inner, "q0", None)))
+    env_cfg = getattr(inner, "cfg", None)
+    checks.append(
+        ("gait_period_steps", contract.gait_period_steps, getattr(env_cfg, "gait_period_steps", None))
+    )
     for name, ours, theirs in checks:
         if theirs is not None and not np.allclose(ours, theirs, rtol=0.0, atol=_CONTRACT_TOLERANCE):
             raise PolicySourceError(f"{path}: contract {name} = {ours}, the environment uses {theirs}")
