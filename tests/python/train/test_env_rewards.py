@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +17,17 @@ from tgmp_train.envs.config import (
     term,
     term_group,
 )
-from tgmp_train.envs.rewards import REWARD_TERMS, StepState, compute_rewards, gait_stance
+from tgmp_train.envs.rewards import (
+    LEG_FLEX,
+    REWARD_TERMS,
+    StepState,
+    compute_rewards,
+    gait_joint_reference,
+    gait_stance,
+)
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
+
+URDF = Path(__file__).resolve().parents[3] / "assets" / "robots" / "kuavo_s45" / "kuavo_s45.urdf"
 
 
 def constructed_state() -> StepState:
@@ -76,6 +86,7 @@ def constructed_state() -> StepState:
         # Robot 0 at a quarter of its gait (left stance, right swing); robot 1 at 0.7 (left
         # swing, right stance: its right foot is in the air out of turn).
         gait_phase=np.array([0.25, 0.7]),
+        q0=np.zeros(26),
     )
 
 
@@ -117,6 +128,11 @@ EXPECTED_ROBOT0 = {
     "gait_contact": 1.0,
     # the swinging right foot is 0.10 m up, 0.02 m above the 0.08 m asked
     "swing_height": 0.02**2,
+    # phase 0.25: the right leg is 0.2 / 0.45 into its swing, flexed by 0.25 sin(pi 0.2 / 0.45)
+    # (hip -1, knee 2, ankle -1); the left leg's reference is q0 = 0, against q_l1 0.7, q_l4 -0.1
+    "gait_joint_ref": (lambda e: math.exp(-2.0 * e) - 0.2 * min(e, 0.5))(
+        math.sqrt(0.7**2 + 0.1**2 + 6 * (0.25 * math.sin(math.pi * 0.2 / 0.45)) ** 2)
+    ),
 }
 
 
@@ -162,9 +178,30 @@ def test_gait_terms_follow_the_clock_schedule() -> None:
         gait_stance(np.array([0.0, 0.25, 0.52, 0.55, 0.99]), 0.55),
         [[True, True], [True, False], [True, True], [False, True], [False, True]],
     )
+    # Mid-swing of the left leg (phase 0.55 + 0.225): the full amplitude, the right leg at q0.
+    ref = gait_joint_reference(np.array([0.775]), np.zeros(26), CFG)
+    np.testing.assert_allclose(ref[0, :6], [0.0, 0.0, -0.25, 0.5, -0.25, 0.0], atol=1e-12)
+    np.testing.assert_array_equal(ref[0, 6:], 0.0)
     no_clock = dataclasses.replace(s, gait_phase=None)
     with pytest.raises(ValueError, match="need a gait clock"):
         REWARD_TERMS["gait_contact"](no_clock, CFG)
+
+
+def test_the_gait_reference_lifts_the_swing_sole_level() -> None:
+    """Forward kinematics of the URDF (tgmp, checked against MuJoCo elsewhere): the reference's
+    mid-swing flexion raises the sole towards the hip and keeps it level."""
+    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
+    robot = tgmp.RobotModel.from_urdf(str(URDF))
+    q0 = np.zeros(robot.dof)
+    q0[:26] = tgmp.DEFAULT_Q0
+    swing = q0.copy()
+    swing[:12] += 0.25 * LEG_FLEX * np.repeat([1.0, 0.0], 6)
+    poses = robot.forward_kinematics(np.stack([q0, swing]))
+    foot = robot.link_index("leg_l6_link")
+    lift = poses[1, foot, 2] - poses[0, foot, 2]
+    assert 0.05 < lift < 0.15, lift
+    quat = poses[:, foot, 3:]
+    assert abs(abs(float(np.dot(quat[0], quat[1]))) - 1.0) < 1e-6
 
 
 def test_every_term_has_a_weight() -> None:
@@ -215,6 +252,7 @@ def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
     assert RewardTermWeights().feet_air_time == 0.0 and RewardTermWeights().orientation == 0.0
     assert RewardTermWeights().single_stance == 0.0
     assert RewardTermWeights().gait_contact == 0.0 and RewardTermWeights().swing_height == 0.0
+    assert RewardTermWeights().gait_joint_ref == 0.0
     expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
     assert total[0] == pytest.approx(expected, rel=1e-12)
     assert terms["termination"][1] == pytest.approx(-200.0 * dt)

@@ -307,6 +307,11 @@ class RewardTermWeights:
     """Opt-in, not in the paper, needs the gait clock: sum over the feet the schedule swings and
     that are off the ground of (h_foot - swing_height)^2, m^2 (unitree_rl_gym's swing-height
     term; weight negative; 0 = off)."""
+    gait_joint_ref: float = term(0.0, "reg")
+    """Opt-in, not in the paper, needs the gait clock: exp(-2 e) - 0.2 min(e, 0.5) with e the
+    distance of the leg joints from the clock's reference (q0, plus hip, knee and ankle pitch
+    flexed by `gait_joint_amplitude` over a foot's swing; humanoid-gym's reference-joint term;
+    0 = off)."""
 
 
 @dataclass
@@ -335,6 +340,9 @@ class RewardConfig:
     """Part of each foot's gait phase scheduled for stance (the `gait_contact` and `swing_height` terms)."""
     swing_height: float = 0.08
     """Sole height above the terrain the `swing_height` term asks of a swinging foot, m."""
+    gait_joint_amplitude: float = 0.25
+    """Peak hip-pitch flexion of the `gait_joint_ref` reference in mid-swing, rad (the knee flexes
+    twice as much, the ankle as much as the hip)."""
     style_weight: float = 0.0
     """Weight of the style reward hook (set by the training code together with the hook)."""
 

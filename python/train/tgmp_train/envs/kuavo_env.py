@@ -117,10 +117,9 @@ class KuavoEnv:
         self.expert_builder = tgmp.ExpertStateBuilder(self.kinematics)
         self.scanner = tgmp.HeightScanner()
         weights = cfg.rewards.weights
-        if cfg.gait_period_steps == 0 and (weights.gait_contact != 0.0 or weights.swing_height != 0.0):
-            raise ValueError(
-                "the gait_contact and swing_height rewards need a gait clock: set EnvConfig.gait_period_steps"
-            )
+        gait_terms = (weights.gait_contact, weights.swing_height, weights.gait_joint_ref)
+        if cfg.gait_period_steps == 0 and any(w != 0.0 for w in gait_terms):
+            raise ValueError("the gait reward terms need a gait clock: set EnvConfig.gait_period_steps")
         self.observation = ObservationPath(
             self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64), cfg.gait_period_steps
         )
@@ -493,6 +492,7 @@ class KuavoEnv:
             terminated=terminated,
             feet_height=self.feet_height,
             gait_phase=self.gait_phase,
+            q0=self.q0,
         )
 
     # ---------------------------------------------------------------------------------- resets

@@ -52,6 +52,7 @@ class StepState:
         feet_height: (N, 2) sole-centre height above the terrain below it, m (inf above a gap).
         gait_phase: (N,) the gait phase in [0, 1) of the observation the action was chosen on,
             None without a gait clock.
+        q0: (26,) the default joint positions, rad.
     """
 
     base_lin_vel: np.ndarray
@@ -79,6 +80,13 @@ class StepState:
     terminated: np.ndarray
     feet_height: np.ndarray
     gait_phase: np.ndarray | None = None
+    q0: np.ndarray | None = None
+
+    def gait_phase_or_raise(self) -> np.ndarray:
+        """The gait phase; ValueError naming the fix when the environment has no clock."""
+        if self.gait_phase is None:
+            raise ValueError("the gait reward terms need a gait clock: set EnvConfig.gait_period_steps")
+        return self.gait_phase
 
 
 RewardFn = Callable[[StepState, RewardConfig], np.ndarray]
@@ -198,11 +206,7 @@ def gait_stance(phase: np.ndarray, stance_fraction: float) -> np.ndarray:
 
 
 def _stance(s: StepState, cfg: RewardConfig) -> np.ndarray:
-    if s.gait_phase is None:
-        raise ValueError(
-            "the gait_contact and swing_height terms need a gait clock: set EnvConfig.gait_period_steps"
-        )
-    return gait_stance(s.gait_phase, cfg.stance_fraction)
+    return gait_stance(s.gait_phase_or_raise(), cfg.stance_fraction)
 
 
 def reward_gait_contact(s: StepState, cfg: RewardConfig) -> np.ndarray:
@@ -216,6 +220,31 @@ def reward_swing_height(s: StepState, cfg: RewardConfig) -> np.ndarray:
     swing = ~_stance(s, cfg) & ~s.foot_contact
     err = (np.minimum(s.feet_height, 1.0) - cfg.swing_height) ** 2
     return np.sum(err * swing, axis=1)
+
+
+#: Per leg (left joints 0-5, right 6-11): hip pitch, knee and ankle pitch flex in the ratio
+#: -1 : 2 : -1 rad (the signs of the crouch q0), which shortens the leg with the sole kept level.
+LEG_FLEX = np.zeros(12)
+LEG_FLEX[[2, 3, 4, 8, 9, 10]] = [-1.0, 2.0, -1.0, -1.0, 2.0, -1.0]
+
+
+def gait_joint_reference(phase: np.ndarray, q0: np.ndarray, cfg: RewardConfig) -> np.ndarray:
+    """(N, 12) leg joint targets of the gait clock: q0 plus, for a foot in its swing part of the
+    phase, `gait_joint_amplitude` times a half sine over the swing times `LEG_FLEX`."""
+    legs = np.stack([phase, (phase + 0.5) % 1.0], axis=1)
+    swing = np.clip((legs - cfg.stance_fraction) / (1.0 - cfg.stance_fraction), 0.0, 1.0)
+    lift = cfg.gait_joint_amplitude * np.sin(np.pi * swing)
+    offset = np.repeat(lift, 6, axis=1) * LEG_FLEX
+    return q0[:12] + offset
+
+
+def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """exp(-2 |q_legs - q_ref|) - 0.2 min(|q_legs - q_ref|, 0.5), q_ref from `gait_joint_reference`
+    (humanoid-gym's reference-joint term; |.| the Euclidean norm over the 12 leg joints, rad)."""
+    if s.q0 is None:
+        raise ValueError("the gait_joint_ref term needs q0 in the step state")
+    err = np.linalg.norm(s.q[:, :12] - gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg), axis=1)
+    return np.exp(-2.0 * err) - 0.2 * np.minimum(err, 0.5)
 
 
 def reward_orientation(s: StepState, cfg: RewardConfig) -> np.ndarray:
@@ -244,6 +273,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "orientation": reward_orientation,
     "gait_contact": reward_gait_contact,
     "swing_height": reward_swing_height,
+    "gait_joint_ref": reward_gait_joint_ref,
 }
 
 
