@@ -7,10 +7,12 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import EnvConfig
+from tgmp_train.envs.rewards import LEG_FLEX
 from tgmp_train.eval.walking import (
     COMMANDS,
     RunManifestError,
@@ -40,6 +42,28 @@ def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     assert not results["forward"].passed and abs(results["forward"].lin_vel_x_error - 0.5) < 0.1
     assert not results["backward"].passed and abs(results["backward"].lin_vel_x_error - 0.3) < 0.1
     assert not results["turn_left"].passed and abs(results["turn_left"].yaw_rate_error - 0.5) < 0.1
+    assert all(r.single_support == 0.0 for r in results.values())
+
+
+def test_single_support_counts_a_lifted_foot() -> None:
+    """A robot that holds its left leg flexed (the gait reference's mid-swing, twice over) stands
+    on its right foot: single support is counted while it is up."""
+    env = EnvConfig()
+    stiffen_legs(env.robot)
+    env.domain_rand.enabled = False
+    lift = np.zeros(26)
+    lift[:6] = 0.5 * LEG_FLEX[:6] / env.robot.action_scale
+
+    def one_leg(proprio: torch.Tensor, scan: torch.Tensor) -> torch.Tensor:
+        return torch.from_numpy(np.tile(lift, (proprio.shape[0], 1))).float()
+
+    cfg = WalkingEvalConfig(
+        policy=Path("unused.pt"), trials=1, duration=1.5, settle=0.5, stand_window=1.5, env=env
+    )
+    results = evaluate(cfg, one_leg)
+    assert all(r.single_support > 0.5 for r in results.values()), {
+        k: r.single_support for k, r in results.items()
+    }
 
 
 def _run_dir(tmp_path: Path, env: dict) -> Path:

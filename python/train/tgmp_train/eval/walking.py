@@ -79,7 +79,9 @@ class WalkingEvalConfig:
 @dataclass
 class CommandResult:
     """One command's figures: the fraction of trials up for the whole duration, the mean time up
-    (the duration for a trial that stayed up), and velocities averaged over surviving trials."""
+    (the duration for a trial that stayed up), velocities averaged over surviving trials, and the
+    share of the policy steps after the settling time, while up, with exactly one foot on the
+    ground (0 for a robot that never steps; walking gaits spend most of their time there)."""
 
     survival: float
     mean_time_up: float
@@ -88,6 +90,7 @@ class CommandResult:
     yaw_rate_error: float
     drift: float
     passed: bool
+    single_support: float
 
 
 class RunManifestError(ValueError):
@@ -169,6 +172,8 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
     start_xy = env.base_pos[:, :2].copy()
     drift = np.zeros(env.num_envs)
     sums = np.zeros((env.num_envs, 3))
+    single = np.zeros(env.num_envs)
+    counted = np.zeros(env.num_envs)
     for k in range(steps):
         with torch.no_grad():
             actions = policy(obs.proprio, obs.height_scan)
@@ -181,12 +186,17 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
             drift = np.where(alive, np.linalg.norm(env.base_pos[:, :2] - start_xy, axis=1), drift)
         if k >= settle:
             sums += np.stack([env.base_lin_vel[:, 0], env.base_lin_vel[:, 1], env.base_ang_vel[:, 2]], axis=1)
+            single += alive & (np.sum(env.foot_contact, axis=1) == 1)
+            counted += alive
     env.close()
     mean = sums / max(steps - settle, 1)
     results = {}
     for g, (name, command) in enumerate(COMMANDS.items()):
         ids = np.flatnonzero((group == g) & alive)
         survival = ids.size / cfg.trials
+        in_group = group == g
+        up_steps = counted[in_group].sum()
+        single_support = float(single[in_group].sum() / up_steps) if up_steps else float("nan")
         mean_up = float(time_up[group == g].mean())
         if ids.size:
             x_err = float(np.mean(np.abs(mean[ids, 0] - command[0])))
@@ -202,7 +212,9 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
             passed = passed and yaw_err <= cfg.yaw_rate_tolerance
         else:
             passed = passed and x_err <= cfg.lin_vel_tolerance and y_abs <= cfg.lin_vel_tolerance
-        results[name] = CommandResult(survival, mean_up, x_err, y_abs, yaw_err, stand_drift, bool(passed))
+        results[name] = CommandResult(
+            survival, mean_up, x_err, y_abs, yaw_err, stand_drift, bool(passed), single_support
+        )
     return results
 
 
@@ -213,7 +225,7 @@ def execute(cfg: WalkingEvalConfig) -> None:
         print(
             f"{name:10s} up {r.survival:6.1%} (mean {r.mean_time_up:5.2f} s)  "
             f"|vx-cmd| {r.lin_vel_x_error:.3f}  |vy| {r.lin_vel_y:.3f}  |wz-cmd| {r.yaw_rate_error:.3f}  "
-            f"drift {r.drift:.3f} m  "
+            f"drift {r.drift:.3f} m  single support {r.single_support:.1%}  "
             f"{'pass' if r.passed else 'FAIL'}"
         )
     verdict = all(r.passed for r in results.values())
