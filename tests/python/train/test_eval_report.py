@@ -30,6 +30,7 @@ from tgmp_train.eval.rollouts import MethodRollouts, save_reference
 from tgmp_train.eval.terrains import ALL_TERRAINS, EVAL_TERRAINS, TABLE_COLUMNS, column_title
 from tgmp_train.eval.trials import EvalStep, run_trials
 from tgmp_train.modules.actor_critic import ActorCritic
+from tgmp_train.runners.on_policy import CHECKPOINT_LAYOUT
 from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM, SCAN_SHAPE
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -113,7 +114,8 @@ def tiny_actor_critic(seed: int) -> ActorCritic:
 
 def save_checkpoint(model: ActorCritic, path: Path) -> Path:
     """The entries of ``OnPolicyRunner.save`` that a policy needs."""
-    torch.save({"actor_critic": model.state_dict(), "num_privileged_obs": 4, "actor_privileged": False}, path)
+    state = {"actor_critic": model.state_dict(), "num_privileged_obs": 4, "actor_privileged": False}
+    torch.save(state | {"layout": CHECKPOINT_LAYOUT}, path)
     return path
 
 

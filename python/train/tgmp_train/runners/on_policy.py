@@ -119,6 +119,12 @@ def _upgrade_pre_clock(state: dict) -> None:
     if "layout" in state or not isinstance(weights, dict):
         return
     old = PROPRIO_DIM - GAIT_CLOCK_DIM
+    critic = weights.get("critic.0.weight")
+    privileged = state.get("num_privileged_obs")
+    if not isinstance(critic, torch.Tensor) or not isinstance(privileged, int):
+        return
+    if critic.dim() != 2 or critic.shape[1] != old + SCAN_DIM + privileged:
+        return
     for name in _PROPRIO_LAYERS:
         w = weights.get(name)
         if isinstance(w, torch.Tensor) and w.dim() == 2 and w.shape[1] > old:
