@@ -16,14 +16,19 @@ import pytest
 tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built (maturin develop)")
 
 REPO = Path(__file__).resolve().parents[2]
-SOURCES = sorted((REPO / "python").rglob("*.py")) + sorted(
-    (REPO / "crates" / "tgmp-py" / "python").rglob("*.py")
-)
+#: The Python sources of the checkout (not the copies `pip install` leaves in `build/`).
+SOURCES = [
+    p
+    for root in (REPO / "python", REPO / "crates" / "tgmp-py" / "python")
+    for p in sorted(root.rglob("*.py"))
+    if "build" not in p.relative_to(root).parts
+]
 
 #: Module-level names that hold a shared constant wherever they appear in the Python code.
 SHARED_NAMES = {
     "NUM_ACTIONS", "NUM_MOTORS", "ACTOR_FRAME_DIM", "HISTORY_LEN", "HISTORY_DIM", "COMMAND_DIM",
-    "PROPRIO_DIM", "SCAN_SHAPE", "SCAN_LEN", "SCAN_DIM", "EXPERT_STATE_DIM", "STATE_DIM", "NUM_JOINTS",
+    "GAIT_CLOCK_DIM", "PROPRIO_DIM", "SCAN_SHAPE", "SCAN_LEN", "SCAN_DIM", "EXPERT_STATE_DIM",
+    "STATE_DIM", "NUM_JOINTS",
     "POLICY_JOINTS", "POLICY_JOINT_NAMES", "HEAD_JOINTS", "DEFAULT_Q0", "DEFAULT_STANCE",
     "DEFAULT_BASE_HEIGHT", "DEFAULT_HEAD_PITCH", "PRIVILEGED_DIM", "PRIVILEGED_TERMS", "FRAME_TERMS",
     "HEIGHT_MAP_SHAPE", "HEIGHT_MAP_LEN", "HEIGHT_SCAN_CLIP", "CONTRACT_VERSION", "ACTION_CLIP",
