@@ -65,14 +65,15 @@ pub(super) fn check_array(
 /// appends one frame per robot (dropping the oldest), [`Self::reset`] fills the whole history
 /// of some robots with their current frame (so a reset robot sees a steady past), and
 /// [`Self::write_proprio`] writes `[O_t (oldest first), c_t, g_t]` into a caller's buffer. After
-/// construction nothing allocates. A `reset` followed by a `push` of the same frame leaves the
-/// reset robots' history unchanged, so an environment may reset some robots and then push all.
+/// construction nothing allocates. A `push` of all robots followed by a `reset` of some leaves
+/// the reset robots' whole history at their reset frame, so an environment may step all robots
+/// and then restart some.
 ///
 /// The gait clock counts ticks: `reset` sets a robot's count to 0 and `push` adds one to
 /// every robot's, so the observation written right after a reset is at phase 0 and each
-/// `push` advances the phase by `1 / gait_period_steps`. A caller that resets a robot does not
-/// also push its first frame (or pushes first and resets after), as the training environment
-/// and the runtime both do.
+/// `push` advances the phase by `1 / gait_period_steps`. A caller that restarts a robot resets
+/// it after that tick's push (the training environment) or instead of it (the runtime), never
+/// before: a push after the reset would start the clock at `1 / gait_period_steps`.
 #[derive(Debug, Clone)]
 pub struct ObservationBuilder {
     config: ObsConfig,
