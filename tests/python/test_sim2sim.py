@@ -19,7 +19,7 @@ import tgmp
 import tomllib
 from conftest import ROOT, URDF
 from mcap.reader import make_reader
-from tgmp_train.sim2sim import Sim2SimConfig, run, simulate
+from tgmp_train.sim2sim import Sim2SimConfig, SimRobot, make_terrain, run, simulate
 
 Q = np.zeros(28)
 QUAT = np.array([1.0, 0.0, 0.0, 0.0])
@@ -88,9 +88,9 @@ def test_the_runtime_stands_the_simulated_robot_and_logs_it(
     assert result.states == 1500
     assert result.clouds == 30
     assert result.last_mode == "standing"
-    assert not result.fell, "the PD from the runtime's commands must hold the robot up"
+    # The gantry holds the base while the runtime stands the robot up to q0 in the air.
+    assert not result.fell and result.distance == 0.0
     assert result.watchdog_trips == 0, "the runtime's commands kept coming"
-    assert abs(result.distance) < 0.05
 
     services = tomllib.loads(config.read_text())["services"]
     topics: dict[str, int] = {}
@@ -102,6 +102,10 @@ def test_the_runtime_stands_the_simulated_robot_and_logs_it(
     assert topics[services["robot-state"]] > 1000
     assert topics[services["robot-command"]] > 100
     assert len(maps) > 10, "the perception process published maps from the simulated LiDAR"
+    # The stand phase (1 s) brought the joints to the policy's q0 under the contract's gains.
+    states = [m for _, topic, m in _messages(log) if topic == services["robot-state"]]
+    q0 = np.asarray(tgmp.Policy.load(str(BUNDLE / "policy.onnx")).contract["q0"])
+    assert np.max(np.abs(np.asarray(states[-1]["q"][:26]) - q0)) < 0.05
     assert maps[-1]["column_count"] == 80
 
     # The perception process's log holds every cloud it received as a foxglove.PointCloud.
@@ -121,6 +125,23 @@ def test_the_runtime_stands_the_simulated_robot_and_logs_it(
         assert np.median(points[:, 2]) > 0.5
         q = cloud["pose"]["orientation"]
         assert abs(np.linalg.norm([q["w"], q["x"], q["y"], q["z"]]) - 1.0) < 1e-6
+
+
+def test_the_gantry_holds_the_base_and_lets_go() -> None:
+    """MuJoCo alone: a held robot keeps its spawn pose with its motors passive; released, the
+    passive robot falls."""
+    env = Sim2SimConfig(runtime_config=pathlib.Path("unused.toml")).env
+    terrain = make_terrain("flat", 0, env)
+    robot = SimRobot(env.robot, env.termination, terrain, 1000.0)
+    spawn = robot.base_pos
+    robot.held = True
+    for _ in range(500):
+        robot.step()
+    np.testing.assert_array_equal(robot.base_pos, spawn)
+    robot.held = False
+    for _ in range(1500):
+        robot.step()
+    assert robot.fallen() and robot.base_pos[2] < spawn[2] - 0.2
 
 
 def test_the_bridge_damps_when_the_runtime_is_killed(
