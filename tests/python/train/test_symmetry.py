@@ -81,6 +81,29 @@ def test_every_mirror_applied_twice_is_the_identity(mirrors) -> None:
         np.testing.assert_array_equal(mirror.apply_numpy(mirror.apply_numpy(x)), x)
 
 
+def test_the_mirrored_gait_clock_is_the_clock_half_a_cycle_on(mirrors) -> None:
+    """Mirroring swaps the legs, and the right leg runs half a cycle after the left: the mirror of
+    the builder's clock at phase p is its clock at p + 0.5."""
+    period = 40
+    rest = {
+        "base_ang_vel": np.zeros((1, 3)),
+        "projected_gravity": np.array([[0.0, 0.0, -1.0]]),
+        "q": np.zeros((1, 26)),
+        "qdot": np.zeros((1, 26)),
+        "last_action": np.zeros((1, 26)),
+    }
+    clocks = []
+    for ticks in (7, 7 + period // 2):
+        builder = tgmp.ObservationBuilder(1, gait_period_steps=period)
+        builder.reset([0], **rest)
+        for _ in range(ticks):
+            builder.push(**rest)
+        clocks.append(builder.proprio(np.zeros((1, 3)))[0])
+    mirrored = mirrors.proprio.apply_numpy(clocks[0])
+    np.testing.assert_allclose(mirrored[-2:], clocks[1][-2:], atol=1e-12)
+    assert np.abs(clocks[0][-2:]).max() > 0.5
+
+
 def test_the_environment_observes_the_mirrored_robot_as_the_mirrored_observation(mirrors) -> None:
     """Two robots at rest, the second in the mirror image of the first's pose: the environment's
     own observations of the second equal the mirrors of the first's."""

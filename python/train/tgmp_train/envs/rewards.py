@@ -50,9 +50,9 @@ class StepState:
         non_foot_contact: (N,) whether a non-foot body touched the terrain during the step.
         terminated: (N,) reset by a termination (not a time-out).
         feet_height: (N, 2) sole-centre height above the terrain below it, m (inf above a gap).
+        q0: (26,) the default joint positions, rad.
         gait_phase: (N,) the gait phase in [0, 1) of the observation the action was chosen on,
             None without a gait clock.
-        q0: (26,) the default joint positions, rad.
     """
 
     base_lin_vel: np.ndarray
@@ -79,8 +79,8 @@ class StepState:
     non_foot_contact: np.ndarray
     terminated: np.ndarray
     feet_height: np.ndarray
+    q0: np.ndarray
     gait_phase: np.ndarray | None = None
-    q0: np.ndarray | None = None
 
     def gait_phase_or_raise(self) -> np.ndarray:
         """The gait phase; ValueError naming the fix when the environment has no clock."""
@@ -241,8 +241,6 @@ def gait_joint_reference(phase: np.ndarray, q0: np.ndarray, cfg: RewardConfig) -
 def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> np.ndarray:
     """exp(-2 |q_legs - q_ref|) - 0.2 min(|q_legs - q_ref|, 0.5), q_ref from `gait_joint_reference`
     (humanoid-gym's reference-joint term; |.| the Euclidean norm over the 12 leg joints, rad)."""
-    if s.q0 is None:
-        raise ValueError("the gait_joint_ref term needs q0 in the step state")
     err = np.linalg.norm(s.q[:, :12] - gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg), axis=1)
     return np.exp(-2.0 * err) - 0.2 * np.minimum(err, 0.5)
 
