@@ -402,6 +402,52 @@ class ReferenceInitConfig:
 
 
 @dataclass
+class AssistConfig:
+    """The training assistant (opt-in, off by default; not in the paper's method): a wrench on the
+    base that holds it upright and pushes it along the command, scaled by a level that a curriculum
+    lowers while the robots track their commands (see `tgmp_train.envs.assist`). Never active in
+    evaluation."""
+
+    level: float = 0.0
+    """Start level in [0, 1] (0: off); the curriculum keeps the level in [0, start]."""
+    kp_tilt: float = 1000.0
+    """Torque per radian of base tilt at level 1, N m/rad (the robot's gravity torque about its
+    feet is about 450 N m/rad)."""
+    kd_tilt: float = 100.0
+    """Torque per rad/s of the base's roll and pitch rates at level 1, N m s/rad."""
+    kv_yaw: float = 50.0
+    """Torque per rad/s of yaw-rate error at level 1, N m s/rad."""
+    kv_propel: float = 200.0
+    """Horizontal force per m/s of planar velocity error at level 1, N s/m."""
+    max_propel: float = 150.0
+    """Cap on the horizontal force's magnitude at level 1, N."""
+    window_steps: int = 240
+    """Policy steps between level updates."""
+    level_step: float = 0.05
+    """Change of the level per update."""
+    lower_error: float = 0.2
+    """Lower the level when the window's mean |v_xy - v_xy^cmd| is at most this, m/s ..."""
+    lower_terminations: float = 0.004
+    """... and at most this share of the window's robot steps ended in a termination."""
+    raise_terminations: float = 0.008
+    """Raise the level (up to the start level) when more than this share did."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.level <= 1.0:
+            raise ValueError(f"AssistConfig.level must lie in [0, 1], got {self.level}")
+        if self.window_steps < 1:
+            raise ValueError(f"AssistConfig.window_steps must be >= 1, got {self.window_steps}")
+        for name in ("kp_tilt", "kd_tilt", "kv_yaw", "kv_propel", "max_propel", "level_step", "lower_error"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"AssistConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.lower_terminations <= self.raise_terminations:
+            raise ValueError(
+                "AssistConfig needs 0 <= lower_terminations <= raise_terminations, got "
+                f"{self.lower_terminations} and {self.raise_terminations}"
+            )
+
+
+@dataclass
 class EvalConfig:
     """The paper's success-rate protocol: cross an 8 m x 8 m tile within a time limit."""
 
@@ -477,6 +523,8 @@ class EnvConfig:
     """Terminations."""
     reference_init: ReferenceInitConfig = field(default_factory=ReferenceInitConfig)
     """Reference state initialisation of training resets (off by default)."""
+    assist: AssistConfig = field(default_factory=AssistConfig)
+    """Training assistant and its curriculum (off by default)."""
     gait_period_steps: int = 0
     """Opt-in, not in the paper: period of the gait clock in policy steps (40 = 0.8 s at 50 Hz),
     which the observation builder adds to `proprio` as [sin, cos] of the phase and the policy

@@ -27,6 +27,7 @@ import tgmp
 import torch
 
 from tgmp_train.data.robot import RobotSpec
+from tgmp_train.envs.assist import Assist
 from tgmp_train.envs.backend import MujocoRolloutBackend, PhysicsBackend
 from tgmp_train.envs.commands import CommandGenerator
 from tgmp_train.envs.config import HEAD_JOINTS, NUM_ACTIONS, POLICY_JOINTS, EnvConfig
@@ -160,6 +161,9 @@ class KuavoEnv:
         self.variant = np.zeros(n, dtype=np.int64)
         self.delay = np.zeros(n, dtype=np.int64)
         self.pushes = PushSchedule(cfg.domain_rand, n, self.rng)
+        self.assist = Assist(cfg.assist, active=not self.evaluation)
+        self.assist_force = np.zeros((n, 3))
+        self.assist_torque = np.zeros((n, 3))
         self.feet_air_time = np.zeros((n, 2))
         self.touchdown_air_time = np.zeros((n, 2))
         self.feet_contact_time = np.zeros((n, 2))
@@ -234,6 +238,8 @@ class KuavoEnv:
         terminated, truncated, finished = self._episode_ends(flags, info)
         s.terminated = terminated
         reward = self._rewards(s, log)
+        velocity_error = np.linalg.norm(self.base_lin_vel[:, :2] - self.commands[:, :2], axis=1)
+        log.update(self.assist.record(velocity_error, terminated))
         expert = self._expert_state()
         info["expert_state_next"] = self._tensor(expert)
         info["final_joint_pos"] = self.q.copy()
@@ -290,18 +296,21 @@ class KuavoEnv:
 
     def state_dict(self) -> dict:
         """What a resumed training run needs to continue this environment's streams: the
-        curriculum rows and both random generators (tensors and strings only)."""
+        curriculum rows, both random generators and the assistant's level (tensors, strings and
+        floats only)."""
         return {
             "row": torch.from_numpy(self.row.copy()),
             "rng": json.dumps(self.rng.bit_generator.state),
             "start_rng": json.dumps(self.start_rng.bit_generator.state),
+            **self.assist.state_dict(),
         }
 
     def load_state_dict(self, state: dict) -> None:
         """Restores :meth:`state_dict`; the next :meth:`reset` keeps the restored rows.
 
         Raises:
-            ValueError: The state is for another number of robots.
+            ValueError: The state is for another number of robots, or its assistant level lies
+                outside [0, `AssistConfig.level`].
         """
         row = state["row"].numpy()
         if row.shape != (self.num_envs,):
@@ -311,6 +320,7 @@ class KuavoEnv:
         self.row[:] = np.clip(row, 0, self.grid.num_rows - 1)
         self.rng.bit_generator.state = json.loads(state["rng"])
         self.start_rng.bit_generator.state = json.loads(state["start_rng"])
+        self.assist.load_state_dict(state)
         self._keep_rows = True
 
     def success_rates(self) -> dict[str, float]:
@@ -346,9 +356,12 @@ class KuavoEnv:
         self._ctrl[:, :, self._head_act] = self._head_target
         self.targets[:] = new_targets
         self.pushes.update(self.episode_time)
+        self.assist_force, self.assist_torque = self.assist.wrench(
+            self.base_quat, self.base_ang_vel, self.base_lin_vel_world, self.commands, self.base_yaw
+        )
         self._xfrc[:] = 0.0
-        self._xfrc[:, :, self.layout.base_body, :3] = self.pushes.force[:, None]
-        self._xfrc[:, :, self.layout.base_body, 3:] = self.pushes.torque[:, None]
+        self._xfrc[:, :, self.layout.base_body, :3] = (self.pushes.force + self.assist_force)[:, None]
+        self._xfrc[:, :, self.layout.base_body, 3:] = (self.pushes.torque + self.assist_torque)[:, None]
         self.backend.step(self._ctrl, self._xfrc)
 
     def _episode_ends(
@@ -422,6 +435,7 @@ class KuavoEnv:
             self.base_quat, np.ascontiguousarray(qvel[:, v : v + 3])
         )
         self.base_ang_vel = qvel[:, v + 3 : v + 6].copy()
+        self.base_lin_vel_world = qvel[:, v : v + 3].copy()
         self.q = qpos[:, lay.qpos_joints].copy()
         self.qd = qvel[:, lay.qvel_joints].copy()
         if advance:
@@ -622,8 +636,8 @@ class KuavoEnv:
                 self.variants.friction[v, None],
                 self.variants.com_offset[v],
                 delay_s[:, None],
-                self.pushes.force,
-                self.pushes.torque,
+                self.pushes.force + self.assist_force,
+                self.pushes.torque + self.assist_torque,
                 self.feet_height,
                 self.feet_air_time,
             ],

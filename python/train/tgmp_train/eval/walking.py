@@ -131,6 +131,7 @@ def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
     env.commands.resample_time = 1e9
     env.termination.episode_length = cfg.duration + 1.0
     env.reference_init.fraction = 0.0
+    env.assist.level = 0.0
     if cfg.policy.suffix == ".onnx":
         # An exported policy carries its gait clock's period in its contract.
         from tgmp_train.export import read_contract

@@ -1,0 +1,156 @@
+"""Training wheels: a virtual assistant that holds the base upright and pushes it along the
+command, with a curriculum that takes it away (opt-in, not in the paper's method).
+
+Yu, Turk and Liu (SIGGRAPH 2018, "Learning Symmetric and Low-energy Locomotion") learn biped
+walking with a virtual assistant on the pelvis: a PD on its orientation (balance) and on its
+velocity (propulsion), scaled by a level that a curriculum lowers as the policy learns. Here that
+answers the failure of every walking arm so far: on the deployed gains a step the policy cannot yet
+balance ends in a fall within a second, so PPO learns to keep both feet down. With the assistant a
+step costs no fall; the gait and tracking terms pay for it, and the level falls only while the
+robots track their commands without falling, so the legs take over the assistant's work.
+
+The wrench (world frame, on the base's centre of mass, held over the policy step's physics steps)
+at level ``k``:
+
+* tilt: ``k (kp_tilt (z_base x z_world) - kd_tilt w_xy)``, with ``w_xy`` the horizontal part of
+  the base's angular velocity, about the world x and y axes;
+* yaw: ``k kv_yaw (w_z^cmd - w_z)`` about the world z axis;
+* propulsion: ``k kv_propel (v_xy^cmd - v_xy)`` along the ground, the command turned by the
+  base's yaw, its magnitude capped at ``k max_propel``; no vertical force, so the legs carry
+  the weight.
+
+The level starts at `AssistConfig.level` and moves by `AssistConfig.level_step` every
+`AssistConfig.window_steps` policy steps: down when over that window the mean planar velocity
+error was at most `AssistConfig.lower_error` and the share of robot steps ending in a
+termination at most `AssistConfig.lower_terminations`, up (never above the start) when that
+share exceeded `AssistConfig.raise_terminations`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tgmp_train.envs.config import AssistConfig
+
+
+def rotation_matrices(quat: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of (N, 4) unit quaternions (w, x, y, z), body to world."""
+    q = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1),
+        ],
+        axis=1,
+    )
+
+
+class Assist:
+    """The assistant of N robots and its curriculum level.
+
+    Args:
+        cfg: Gains, cap and curriculum.
+        active: False makes every wrench zero and freezes the level at 0 (evaluation).
+    """
+
+    def __init__(self, cfg: AssistConfig, active: bool = True) -> None:
+        self.cfg = cfg
+        self.level = cfg.level if active else 0.0
+        """The current level in [0, `AssistConfig.level`]."""
+        self._steps = 0
+        self._error_sum = 0.0
+        self._terminations = 0
+        self._samples = 0
+        self._window: dict[str, float] = {}
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the assistant acts now."""
+        return self.level > 0.0
+
+    def wrench(
+        self,
+        quat: np.ndarray,
+        ang_vel_body: np.ndarray,
+        lin_vel_world: np.ndarray,
+        command: np.ndarray,
+        yaw: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The force and torque on each base at the current level.
+
+        Args:
+            quat: (N, 4) base orientation (w, x, y, z).
+            ang_vel_body: (N, 3) base angular velocity, base frame, rad/s.
+            lin_vel_world: (N, 3) base linear velocity, world frame, m/s.
+            command: (N, 3) [v_x, v_y, w_z] in the base's heading frame.
+            yaw: (N,) base yaw, rad.
+
+        Returns:
+            force (N, 3) in N and torque (N, 3) in N m, world frame.
+        """
+        n = quat.shape[0]
+        if not self.enabled:
+            return np.zeros((n, 3)), np.zeros((n, 3))
+        cfg, k = self.cfg, self.level
+        rot = rotation_matrices(quat)
+        omega = np.einsum("nij,nj->ni", rot, ang_vel_body)
+        z_base = rot[:, :, 2]
+        torque = cfg.kp_tilt * np.cross(z_base, np.array([0.0, 0.0, 1.0]))
+        torque[:, :2] -= cfg.kd_tilt * omega[:, :2]
+        torque[:, 2] = cfg.kv_yaw * (command[:, 2] - omega[:, 2])
+        c, s = np.cos(yaw), np.sin(yaw)
+        vx, vy = command[:, 0], command[:, 1]
+        v_cmd = np.stack([c * vx - s * vy, s * vx + c * vy], axis=1)
+        push = cfg.kv_propel * (v_cmd - lin_vel_world[:, :2])
+        norm = np.linalg.norm(push, axis=1, keepdims=True)
+        push *= np.minimum(1.0, cfg.max_propel / np.maximum(norm, 1e-12))
+        force = np.zeros((n, 3))
+        force[:, :2] = push
+        return k * force, k * torque
+
+    def record(self, velocity_error: np.ndarray, terminated: np.ndarray) -> dict[str, float]:
+        """Counts one policy step of N robots and moves the level at the end of a window.
+
+        Args:
+            velocity_error: (N,) |v_xy - v_xy^cmd| of each robot, m/s.
+            terminated: (N,) whether each robot's episode ended in a termination this step.
+
+        Returns:
+            For the log (every step, so that per-iteration means are the figures): the level and
+            the last finished window's mean velocity error and termination share.
+        """
+        if self.cfg.level == 0.0:
+            return {"assist/level": self.level}
+        self._error_sum += float(np.sum(velocity_error))
+        self._terminations += int(np.sum(terminated))
+        self._samples += velocity_error.size
+        self._steps += 1
+        if self._steps >= self.cfg.window_steps:
+            error = self._error_sum / self._samples
+            rate = self._terminations / self._samples
+            cfg = self.cfg
+            if error <= cfg.lower_error and rate <= cfg.lower_terminations:
+                self.level = max(0.0, self.level - cfg.level_step)
+            elif rate > cfg.raise_terminations:
+                self.level = min(cfg.level, self.level + cfg.level_step)
+            self._steps, self._error_sum, self._terminations, self._samples = 0, 0.0, 0, 0
+            self._window = {"assist/window_error": error, "assist/window_terminations": rate}
+        return {"assist/level": self.level, **self._window}
+
+    def state_dict(self) -> dict[str, float]:
+        """The level (what a resumed run continues from)."""
+        return {"assist_level": float(self.level)}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restores `state_dict`; a state without a level (a run without the assistant) keeps the
+        configured start level."""
+        if "assist_level" in state:
+            level = float(state["assist_level"])
+            if not 0.0 <= level <= self.cfg.level:
+                raise ValueError(
+                    f"checkpoint's assist level {level} lies outside [0, AssistConfig.level = "
+                    f"{self.cfg.level}]"
+                )
+            self.level = level

@@ -1,0 +1,154 @@
+"""The training assistant: its wrench against hand-built cases and scipy's rotations, its effect in
+MuJoCo, its curriculum, and that evaluation never gets it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import tgmp
+import torch
+from scipy.spatial.transform import Rotation
+from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv
+from tgmp_train.envs.assist import Assist, rotation_matrices
+from tgmp_train.envs.config import AssistConfig, DomainRandConfig, TerrainConfig
+
+
+def flat_env(level: float, num_envs: int = 2, joint_limit_margin: float = 0.0, **assist) -> KuavoEnv:
+    cfg = EnvConfig(
+        num_envs=num_envs,
+        terrain=TerrainConfig(kinds=("flat",)),
+        domain_rand=DomainRandConfig(enabled=False),
+        assist=AssistConfig(level=level, **assist),
+    )
+    cfg.sim.nthread = 2
+    cfg.termination.joint_limit_margin = joint_limit_margin
+    return KuavoEnv(cfg)
+
+
+def test_rotation_matrices_match_scipy() -> None:
+    rng = np.random.default_rng(0)
+    quat = rng.normal(size=(50, 4))
+    expected = Rotation.from_quat(quat[:, [1, 2, 3, 0]]).as_matrix()
+    np.testing.assert_allclose(rotation_matrices(quat), expected, atol=1e-12)
+
+
+def test_the_wrench_rights_the_tilt_steers_the_yaw_and_pushes_along_the_command() -> None:
+    cfg = AssistConfig(
+        level=0.5, kp_tilt=1000.0, kd_tilt=100.0, kv_yaw=50.0, kv_propel=200.0, max_propel=150.0
+    )
+    assist = Assist(cfg)
+    # Robot 0: pitched nose-down by 0.1 rad about y, pitching further at 0.5 rad/s, still, facing
+    # +x, told to walk at 0.5 m/s. Robot 1: upright, facing +y (yaw pi/2), told v_x 0.2 and a yaw
+    # rate of 0.4 while turning at 0.1 and moving at 0.1 m/s along +y.
+    pitch = Rotation.from_euler("y", 0.1)
+    yaw = Rotation.from_euler("z", np.pi / 2)
+    quat = np.stack([np.roll(pitch.as_quat(), 1), np.roll(yaw.as_quat(), 1)])
+    ang_vel = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, 0.1]])
+    lin_vel = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]])
+    command = np.array([[0.5, 0.0, 0.0], [0.2, 0.0, 0.4]])
+    force, torque = assist.wrench(quat, ang_vel, lin_vel, command, np.array([0.0, np.pi / 2]))
+    # Tilt: z_base = (sin 0.1, 0, cos 0.1), z_base x z_world = (0, -sin 0.1, 0); the pitch rate in
+    # the world frame is the body's, turned by 0.1 rad about y (still along y).
+    expected = np.array([0.0, -1000.0 * np.sin(0.1) - 100.0 * 0.5, 0.0])
+    np.testing.assert_allclose(torque[0], 0.5 * expected, atol=1e-9)
+    np.testing.assert_allclose(torque[1], 0.5 * np.array([0.0, 0.0, 50.0 * 0.3]), atol=1e-9)
+    # Propulsion: 200 N s/m x 0.5 m/s = 100 N along +x; robot 1's command points along +y.
+    np.testing.assert_allclose(force[0], 0.5 * np.array([100.0, 0.0, 0.0]), atol=1e-9)
+    np.testing.assert_allclose(force[1], 0.5 * np.array([0.0, 200.0 * 0.1, 0.0]), atol=1e-9)
+    # The cap: a 2 m/s error asks 400 N, capped at 150 N in the error's direction.
+    backward = np.array([[-2.0, 0.0, 0.0]])
+    force, _ = assist.wrench(quat[:1], np.zeros((1, 3)), lin_vel[:1], backward, np.zeros(1))
+    np.testing.assert_allclose(force[0], 0.5 * np.array([-150.0, 0.0, 0.0]), atol=1e-9)
+
+
+def test_level_zero_and_evaluation_give_no_wrench() -> None:
+    quat = np.array([[1.0, 0.0, 0.0, 0.0]])
+    args = (quat, np.ones((1, 3)), np.ones((1, 3)), np.ones((1, 3)), np.zeros(1))
+    for assist in (Assist(AssistConfig(level=0.0)), Assist(AssistConfig(level=1.0), active=False)):
+        assert not assist.enabled
+        force, torque = assist.wrench(*args)
+        assert not force.any() and not torque.any()
+
+
+def test_the_curriculum_lowers_the_level_while_robots_track_and_raises_it_when_they_fall() -> None:
+    assist = Assist(AssistConfig(level=0.6, window_steps=3, level_step=0.1, lower_error=0.2))
+    good, bad_error = np.full(100, 0.1), np.full(100, 0.5)
+    no_falls, falls = np.zeros(100, dtype=bool), np.arange(100) < 2
+    log = assist.record(good, no_falls)
+    assert log == {"assist/level": 0.6}
+    for _ in range(2):
+        log = assist.record(good, no_falls)
+    assert assist.level == pytest.approx(0.5) and log["assist/level"] == pytest.approx(0.5)
+    assert log["assist/window_error"] == pytest.approx(0.1)
+    log = assist.record(bad_error, no_falls)
+    assert log["assist/window_error"] == pytest.approx(0.1), "the last finished window's figure"
+    for _ in range(2):
+        assist.record(bad_error, no_falls)
+    assert assist.level == pytest.approx(0.5), "not tracking: the level holds"
+    for _ in range(3):
+        log = assist.record(good, falls)  # 2 % of robot steps end in a fall: back up
+    assert assist.level == pytest.approx(0.6) and log["assist/window_terminations"] == pytest.approx(0.02)
+    for _ in range(3):
+        assist.record(good, falls)
+    assert assist.level == pytest.approx(0.6), "never above the start level"
+    for _ in range(30):
+        assist.record(good, no_falls)
+    assert assist.level == 0.0, "never below zero"
+
+
+def test_bad_assist_settings_and_levels_are_refused() -> None:
+    with pytest.raises(ValueError, match="level"):
+        AssistConfig(level=1.5)
+    with pytest.raises(ValueError, match="window_steps"):
+        AssistConfig(window_steps=0)
+    with pytest.raises(ValueError, match="lower_terminations"):
+        AssistConfig(lower_terminations=0.1, raise_terminations=0.01)
+    assist = Assist(AssistConfig(level=0.5))
+    with pytest.raises(ValueError, match="assist level 0.8"):
+        assist.load_state_dict({"assist_level": 0.8})
+    assist.load_state_dict({})
+    assert assist.level == 0.5
+    assist.load_state_dict({"assist_level": 0.25})
+    assert assist.level == 0.25
+
+
+def test_the_assistant_holds_a_zero_action_robot_up_in_mujoco_and_shows_in_the_critic() -> None:
+    """On the deployed gains zero action tips over (MuJoCo's physics): 0.45 rad within a second;
+    at level 1 the assistant's tilt PD keeps the base within 0.1 rad of upright over that second
+    while the knees give (the legs carry the weight: no vertical help, and the robot sinks to a
+    fall after about 1.2 s), and the critic sees its wrench. Joint-limit terminations off: the
+    sagging ankles reach their stops."""
+    tilt = {}
+    for level in (0.0, 1.0):
+        env = flat_env(level, joint_limit_margin=10.0, kv_propel=0.0, kv_yaw=0.0)
+        env.reset()
+        worst = np.zeros(2)
+        for _ in range(int(round(1.0 / env.dt))):
+            obs, _, terminated, _, info = env.step(torch.zeros(2, 26))
+            angle = np.arccos(np.clip(-env.projected_gravity[:, 2], -1.0, 1.0))
+            worst = np.where(terminated.numpy(), np.inf, np.maximum(worst, angle))
+        tilt[level] = worst
+        assert info["log"]["assist/level"] == level
+        if level > 0.0:
+            names = [name for name, *_ in tgmp.PRIVILEGED_TERMS]
+            offsets = np.cumsum([0] + [size for _, size, _, _ in tgmp.PRIVILEGED_TERMS])
+            k = names.index("push_torque")
+            privileged = obs.critic[:, -PRIVILEGED_DIM:].numpy()
+            expected = env.assist_torque * tgmp.PRIVILEGED_TERMS[k][2]
+            seen = privileged[:, offsets[k] : offsets[k + 1]]
+            np.testing.assert_allclose(seen, expected, rtol=1e-5, atol=1e-6)
+        env.close()
+    assert np.all(tilt[0.0] > 0.45), tilt
+    assert np.all(tilt[1.0] < 0.1), tilt
+
+
+def test_a_resumed_environment_continues_at_the_saved_level() -> None:
+    env = flat_env(0.8, window_steps=1, lower_error=10.0, lower_terminations=0.5, raise_terminations=0.5)
+    env.step(torch.zeros(2, 26))
+    assert env.assist.level == pytest.approx(0.75)
+    state = env.state_dict()
+    env.close()
+    resumed = flat_env(0.8)
+    resumed.load_state_dict(state)
+    assert resumed.assist.level == pytest.approx(0.75)
+    resumed.close()
