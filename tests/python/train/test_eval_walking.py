@@ -83,6 +83,10 @@ def test_the_trained_environment_comes_from_the_run_manifest(tmp_path: Path) -> 
     assert env.robot.action_scale == 0.5 and env.termination.joint_limit_margin == 0.1
     assert env.num_envs == 4 * len(COMMANDS) and env.domain_rand.push_interval == 0.0
     assert env.assist.level == 0.0, "the policy walks on its own in the evaluation"
+    held = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, assist_level=0.3))
+    assert held.assist.level == 0.3 and held.assist.level_step == 0.0, "held, no curriculum"
+    with pytest.raises(ValueError, match="AssistConfig.level"):
+        _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, assist_level=2.0))
     default = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, env_from_run=False))
     assert default.robot.action_scale == 0.25 and default.termination.joint_limit_margin == 0.0
     assert run_env_config(tmp_path / "policy.onnx") is None

@@ -19,6 +19,7 @@ are base-frame, averaged over each surviving trial after a settling time (2 s). 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -68,6 +69,11 @@ class WalkingEvalConfig:
     """Physics threads."""
     output: Path | None = None
     """Optional JSON file for the result."""
+    assist_level: float = 0.0
+    """Level of the training assistant (`EnvConfig.assist`, the run's gains) held through the
+    trials; 0, the default, is the milestone's protocol: the policy on its own. Above 0 it measures
+    a policy of an assisted run at its curriculum's level (a training diagnostic, not a milestone
+    figure)."""
     env_from_run: bool = True
     """Start from the environment of the run that wrote ``policy`` (the ``manifest.json`` beside a
     checkpoint: its gains, action scale, terminations and randomisation), so the policy meets the
@@ -131,7 +137,7 @@ def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
     env.commands.resample_time = 1e9
     env.termination.episode_length = cfg.duration + 1.0
     env.reference_init.fraction = 0.0
-    env.assist.level = 0.0
+    env.assist = dataclasses.replace(env.assist, level=cfg.assist_level, level_step=0.0)
     if cfg.policy.suffix == ".onnx":
         # An exported policy carries its gait clock's period in its contract.
         from tgmp_train.export import read_contract
@@ -229,12 +235,17 @@ def execute(cfg: WalkingEvalConfig) -> None:
             f"drift {r.drift:.3f} m  single support {r.single_support:.1%}  "
             f"{'pass' if r.passed else 'FAIL'}"
         )
-    verdict = all(r.passed for r in results.values())
-    print("milestone:", "passed" if verdict else "not passed")
+    # With the assistant on, the robot is helped: no milestone verdict.
+    verdict = cfg.assist_level == 0.0 and all(r.passed for r in results.values())
+    if cfg.assist_level > 0.0:
+        print(f"milestone: not judged (assistant at level {cfg.assist_level})")
+    else:
+        print("milestone:", "passed" if verdict else "not passed")
     if cfg.output is not None:
         cfg.output.parent.mkdir(parents=True, exist_ok=True)
         payload = {
             "policy": str(cfg.policy),
+            "assist_level": cfg.assist_level,
             "passed": verdict,
             "commands": {
                 k: {
