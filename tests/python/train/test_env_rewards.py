@@ -91,7 +91,14 @@ def constructed_state() -> StepState:
 
 
 #: Thresholds the hand values below assume (set explicitly: the defaults may change).
-CFG = RewardConfig(toe_threshold=0.05, sole_threshold=0.02, contact_force_threshold=500.0, tracking_sigma=1.0)
+CFG = RewardConfig(
+    toe_threshold=0.05,
+    sole_threshold=0.02,
+    contact_force_threshold=500.0,
+    tracking_sigma=1.0,
+    base_height_target=0.8,
+    soft_joint_limit=1.0,
+)
 
 # Hand-computed values for robot 0 (robot 1 in comments where it matters).
 EXPECTED_ROBOT0 = {
@@ -124,6 +131,8 @@ EXPECTED_ROBOT0 = {
     "single_stance": 0.25,
     # upright
     "orientation": 0.0,
+    # 0.85 m against the 0.8 m asked
+    "base_height": 0.05**2,
     # the left foot stands and the right swings, as scheduled
     "gait_contact": 1.0,
     # the swinging right foot is 0.10 m up, 0.02 m above the 0.08 m asked
@@ -134,6 +143,19 @@ EXPECTED_ROBOT0 = {
         math.sqrt(0.7**2 + 0.1**2 + 6 * (0.25 * math.sin(math.pi * 0.2 / 0.45)) ** 2)
     ),
 }
+
+
+def test_soft_joint_limits_penalise_the_outer_part_of_each_range() -> None:
+    s = constructed_state()
+    soft = dataclasses.replace(CFG, soft_joint_limit=0.9)
+    value = REWARD_TERMS["joint_limit"](s, soft)
+    # leg_l1 [-0.31415927, 0.66322512]: the middle 90 % ends at 0.17453293 + 0.9 * 0.48869219;
+    # the knee [0, 2.53072742] starts at 1.26536371 - 0.9 * 1.26536371 (robot 1's knee at 0 too).
+    upper_l1 = 0.17453293 + 0.9 * 0.48869219
+    lower_knee = 0.1 * 1.26536371
+    np.testing.assert_allclose(value, [(0.7 - upper_l1) + (lower_knee + 0.1), lower_knee], rtol=1e-6)
+    with pytest.raises(ValueError, match="soft_joint_limit"):
+        RewardConfig(soft_joint_limit=0.0)
 
 
 @pytest.mark.parametrize("name", sorted(REWARD_TERMS))

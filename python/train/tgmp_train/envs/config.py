@@ -298,6 +298,9 @@ class RewardTermWeights:
     a step lasts `air_time_target`; 0 = off)."""
     orientation: float = term(0.0, "reg")
     """Opt-in, not in the paper: |g_xy|^2 of the projected gravity (0 = off)."""
+    base_height: float = term(0.0, "reg")
+    """Opt-in, not in the paper: (h - `RewardConfig.base_height_target`)^2 of the base's height
+    above the terrain (legged_gym's base-height term; weight negative; 0 = off)."""
     gait_contact: float = term(0.0, "reg")
     """Opt-in, not in the paper, needs the gait clock (`EnvConfig.gait_period_steps`): the
     fraction of the feet whose contact matches the clock's schedule (a foot is in stance for the
@@ -343,8 +346,19 @@ class RewardConfig:
     gait_joint_amplitude: float = 0.25
     """Peak hip-pitch flexion of the `gait_joint_ref` reference in mid-swing, rad (the knee flexes
     twice as much, the ankle as much as the hip)."""
+    base_height_target: float = 0.80
+    """Base height above the terrain the `base_height` term asks for, m (q0 stands at 0.853 m;
+    walking gaits bend the knees a little more)."""
+    soft_joint_limit: float = 1.0
+    """The `joint_limit` term penalises joint positions outside the middle fraction of each range
+    (legged_gym's soft limits, 0.9 there); 1 penalises only beyond the hard limits (the paper's
+    term)."""
     style_weight: float = 0.0
     """Weight of the style reward hook (set by the training code together with the hook)."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.soft_joint_limit <= 1.0:
+            raise ValueError(f"RewardConfig.soft_joint_limit must lie in (0, 1], got {self.soft_joint_limit}")
 
 
 @dataclass

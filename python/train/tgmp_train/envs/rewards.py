@@ -133,9 +133,18 @@ def reward_action_smoothness(s: StepState, cfg: RewardConfig) -> np.ndarray:
     return np.sum((s.action - 2.0 * s.last_action + s.last_last_action) ** 2, axis=1)
 
 
+def soft_joint_limits(joint_limits: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the middle ``fraction`` of each joint's range (legged_gym's soft limits;
+    1 gives the hard limits)."""
+    middle = joint_limits.mean(axis=1)
+    half = 0.5 * fraction * (joint_limits[:, 1] - joint_limits[:, 0])
+    return middle - half, middle + half
+
+
 def reward_joint_limit(s: StepState, cfg: RewardConfig) -> np.ndarray:
-    """sum_j max(0, q - q_max) + max(0, q_min - q), rad."""
-    lower, upper = s.joint_limits[:, 0], s.joint_limits[:, 1]
+    """sum_j max(0, q - q_max) + max(0, q_min - q), rad, with the limits narrowed to the middle
+    `RewardConfig.soft_joint_limit` of each range (1: the hard limits, the paper's term)."""
+    lower, upper = soft_joint_limits(s.joint_limits, cfg.soft_joint_limit)
     return np.sum(np.maximum(0.0, s.q - upper) + np.maximum(0.0, lower - s.q), axis=1)
 
 
@@ -245,6 +254,12 @@ def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> np.ndarray:
     return np.exp(-2.0 * err) - 0.2 * np.minimum(err, 0.5)
 
 
+def reward_base_height(s: StepState, cfg: RewardConfig) -> np.ndarray:
+    """(h - base_height_target)^2 of the base's height above the terrain under it, m^2 (the
+    error capped at 1 m, so a base above a gap costs a bounded amount)."""
+    return np.minimum(np.abs(s.base_height - cfg.base_height_target), 1.0) ** 2
+
+
 def reward_orientation(s: StepState, cfg: RewardConfig) -> np.ndarray:
     """|g_xy|^2: the squared tilt of the base, from the projected gravity."""
     return np.sum(s.projected_gravity[:, :2] ** 2, axis=1)
@@ -269,6 +284,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "feet_air_time": reward_feet_air_time,
     "single_stance": reward_single_stance,
     "orientation": reward_orientation,
+    "base_height": reward_base_height,
     "gait_contact": reward_gait_contact,
     "swing_height": reward_swing_height,
     "gait_joint_ref": reward_gait_joint_ref,
