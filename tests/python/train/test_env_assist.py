@@ -8,6 +8,7 @@ import pytest
 import tgmp
 import torch
 from scipy.spatial.transform import Rotation
+from stiff_legs import STIFF_LEG_KD, STIFF_LEG_KP
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv
 from tgmp_train.envs.assist import Assist, rotation_matrices
 from tgmp_train.envs.config import AssistConfig, DomainRandConfig, TerrainConfig
@@ -152,3 +153,55 @@ def test_a_resumed_environment_continues_at_the_saved_level() -> None:
     resumed.load_state_dict(state)
     assert resumed.assist.level == pytest.approx(0.75)
     resumed.close()
+
+
+def test_gain_help_hands_the_joints_over_from_stiff_to_deployed_gains_as_the_level_falls() -> None:
+    stiff_kp = [*STIFF_LEG_KP, *STIFF_LEG_KP] + [50.0] * 14
+    stiff_kd = [*STIFF_LEG_KD, *STIFF_LEG_KD] + [5.0] * 14
+    env = flat_env(
+        1.0,
+        kp=stiff_kp,
+        kd=stiff_kd,
+        kv_propel=0.0,
+        window_steps=1,
+        level_step=0.5,
+        lower_error=10.0,
+        lower_terminations=1.0,
+        raise_terminations=1.0,
+    )
+    act = env.layout.policy_actuators
+    deployed_kp, deployed_kd = np.asarray(env.cfg.robot.kp), np.asarray(env.cfg.robot.kd)
+
+    def actuator_gains() -> tuple[np.ndarray, np.ndarray]:
+        model = env.variants.models[0]  # the nominal variant: factors 1
+        assert len(env.variants.models) == 1
+        return model.actuator_gainprm[act, 0].copy(), -model.actuator_biasprm[act, 2].copy()
+
+    np.testing.assert_allclose(actuator_gains()[0], stiff_kp)
+    np.testing.assert_allclose(-env.variants.models[0].actuator_biasprm[act, 1], stiff_kp)
+    np.testing.assert_allclose(actuator_gains()[1], stiff_kd)
+    # One window (one step) later the level is 0.5: halfway; one more and the deployed gains are back.
+    env.step(torch.zeros(2, 26))
+    assert env.assist.level == 0.5
+    np.testing.assert_allclose(actuator_gains()[0], 0.5 * (deployed_kp + np.asarray(stiff_kp)))
+    np.testing.assert_allclose(actuator_gains()[1], 0.5 * (deployed_kd + np.asarray(stiff_kd)))
+    env.step(torch.zeros(2, 26))
+    np.testing.assert_allclose(actuator_gains()[0], deployed_kp)
+    np.testing.assert_allclose(actuator_gains()[1], deployed_kd)
+    env.close()
+
+
+def test_gain_help_needs_a_gain_per_policy_joint() -> None:
+    with pytest.raises(ValueError, match="AssistConfig.kp must be empty or 26"):
+        AssistConfig(level=1.0, kp=(100.0,) * 12)
+
+
+def test_at_level_one_the_helped_gains_hold_a_zero_action_robot_up() -> None:
+    """Zero action falls on the deployed gains (test_env.py); with the stiff legs' gains as the
+    assistant's, the robot stands 3 s at level 1 (MuJoCo's physics, joint-limit terminations on)."""
+    env = flat_env(1.0, kp=[*STIFF_LEG_KP, *STIFF_LEG_KP] + [30.0] * 14, kv_propel=0.0, kv_yaw=0.0)
+    for _ in range(int(round(3.0 / env.dt))):
+        _, _, terminated, _, _ = env.step(torch.zeros(2, 26))
+        assert not terminated.any()
+    assert env.assist.level == 1.0 and np.all(env.base_height > 0.8)
+    env.close()

@@ -19,6 +19,10 @@ at level ``k``:
   base's yaw, its magnitude capped at ``k max_propel``; no vertical force, so the legs carry
   the weight.
 
+Optionally (`AssistConfig.kp`, `AssistConfig.kd`) the joints' PD gains are helped too: at level
+``k`` they are the deployed gains plus ``k`` times the way to stiffer ones, with which the robot
+stands on PD alone; the curriculum then hands it over to the gains the robot runs.
+
 The level starts at `AssistConfig.level` and moves by `AssistConfig.level_step` every
 `AssistConfig.window_steps` policy steps: down when over that window the mean planar velocity
 error was at most `AssistConfig.lower_error` and the share of robot steps ending in a
@@ -109,6 +113,16 @@ class Assist:
         force = np.zeros((n, 3))
         force[:, :2] = push
         return k * force, k * torque
+
+    def gains(self, kp: np.ndarray, kd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The policy joints' PD gains at the current level, from the deployed ``kp``, ``kd``
+        ((26,) each): `AssistConfig.kp`/`kd` at level 1, the deployed ones at level 0."""
+        kp, kd = np.asarray(kp, dtype=np.float64), np.asarray(kd, dtype=np.float64)
+        if self.cfg.kp:
+            kp = kp + self.level * (np.asarray(self.cfg.kp) - kp)
+        if self.cfg.kd:
+            kd = kd + self.level * (np.asarray(self.cfg.kd) - kd)
+        return kp, kd
 
     def record(self, velocity_error: np.ndarray, terminated: np.ndarray) -> dict[str, float]:
         """Counts one policy step of N robots and moves the level at the end of a window.

@@ -435,6 +435,13 @@ class AssistConfig:
     """Horizontal force per m/s of planar velocity error at level 1, N s/m."""
     max_propel: float = 150.0
     """Cap on the horizontal force's magnitude at level 1, N."""
+    kp: tuple[float, ...] = ()
+    """PD stiffness of the 26 policy joints at level 1, Nm/rad (empty: the gains get no help);
+    at level k the joints run `RobotConfig.kp + k (kp - RobotConfig.kp)`, so the curriculum hands
+    the robot over from these gains to the deployed ones (times each model variant's randomised
+    factor)."""
+    kd: tuple[float, ...] = ()
+    """PD damping at level 1, Nm s/rad (empty: `RobotConfig.kd` at every level)."""
     window_steps: int = 240
     """Policy steps between level updates."""
     level_step: float = 0.05
@@ -451,6 +458,13 @@ class AssistConfig:
             raise ValueError(f"AssistConfig.level must lie in [0, 1], got {self.level}")
         if self.window_steps < 1:
             raise ValueError(f"AssistConfig.window_steps must be >= 1, got {self.window_steps}")
+        for name in ("kp", "kd"):
+            gains = tuple(float(g) for g in getattr(self, name))
+            if len(gains) not in (0, NUM_ACTIONS) or not all(g >= 0.0 for g in gains):
+                raise ValueError(
+                    f"AssistConfig.{name} must be empty or {NUM_ACTIONS} gains >= 0, got {len(gains)} values"
+                )
+            setattr(self, name, gains)
         for name in ("kp_tilt", "kd_tilt", "kv_yaw", "kv_propel", "max_propel", "level_step", "lower_error"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"AssistConfig.{name} must be >= 0, got {getattr(self, name)}")

@@ -102,6 +102,7 @@ class KuavoEnv:
             self.variants.models, cfg.sim.decimation, n, cfg.sim.nthread
         )
         self._init_geometry()
+        self._gain_level: float | None = None
         if evaluation:
             check_start_jitter(self.grid, cfg.evaluation)
         self._init_buffers()
@@ -164,6 +165,7 @@ class KuavoEnv:
         self.assist = Assist(cfg.assist, active=not self.evaluation)
         self.assist_force = np.zeros((n, 3))
         self.assist_torque = np.zeros((n, 3))
+        self._apply_assist_gains()
         self.feet_air_time = np.zeros((n, 2))
         self.touchdown_air_time = np.zeros((n, 2))
         self.feet_contact_time = np.zeros((n, 2))
@@ -240,6 +242,7 @@ class KuavoEnv:
         reward = self._rewards(s, log)
         velocity_error = np.linalg.norm(self.base_lin_vel[:, :2] - self.commands[:, :2], axis=1)
         log.update(self.assist.record(velocity_error, terminated))
+        self._apply_assist_gains()
         expert = self._expert_state()
         info["expert_state_next"] = self._tensor(expert)
         info["final_joint_pos"] = self.q.copy()
@@ -321,6 +324,7 @@ class KuavoEnv:
         self.rng.bit_generator.state = json.loads(state["rng"])
         self.start_rng.bit_generator.state = json.loads(state["start_rng"])
         self.assist.load_state_dict(state)
+        self._apply_assist_gains()
         self._keep_rows = True
 
     def success_rates(self) -> dict[str, float]:
@@ -401,6 +405,24 @@ class KuavoEnv:
         ctrl[:, :NUM_ACTIONS] = targets
         ctrl[:, self._head_act] = self._head_target
         return ctrl
+
+    def _apply_assist_gains(self) -> None:
+        """Writes the policy joints' PD gains at the assistant's level into every model variant
+        (times the variant's randomised factors) when the level has changed; a no-op without
+        gain help."""
+        cfg = self.cfg
+        if not (cfg.assist.kp or cfg.assist.kd) or self._gain_level == self.assist.level:
+            return
+        kp, kd = self.assist.gains(np.asarray(cfg.robot.kp), np.asarray(cfg.robot.kd))
+        act = self.layout.policy_actuators
+        for model, kp_scale, kd_scale in zip(
+            self.variants.models, self.variants.kp_scale, self.variants.kd_scale, strict=True
+        ):
+            # Position actuators: force = kp ctrl - kp q - kd qdot (gainprm[0], biasprm[1], biasprm[2]).
+            model.actuator_gainprm[act, 0] = kp * kp_scale
+            model.actuator_biasprm[act, 1] = -kp * kp_scale
+            model.actuator_biasprm[act, 2] = -kd * kd_scale
+        self._gain_level = self.assist.level
 
     def _clear_actions(self, ids: np.ndarray) -> None:
         """Forgets the action history of robots ``ids``: targets back to q0, no velocity history.
