@@ -1,4 +1,4 @@
-"""The training assistant: its wrench against hand-built cases and scipy's rotations, its effect in
+"""The training assistant: its wrench against hand-built cases, its effect in
 MuJoCo, its curriculum, and that evaluation never gets it."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import torch
 from scipy.spatial.transform import Rotation
 from stiff_legs import STIFF_LEG_KD, STIFF_LEG_KP
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv
-from tgmp_train.envs.assist import Assist, rotation_matrices
+from tgmp_train.envs.assist import Assist
 from tgmp_train.envs.config import AssistConfig, DomainRandConfig, TerrainConfig
 
 
@@ -24,13 +24,6 @@ def flat_env(level: float, num_envs: int = 2, joint_limit_margin: float = 0.0, *
     cfg.sim.nthread = 2
     cfg.termination.joint_limit_margin = joint_limit_margin
     return KuavoEnv(cfg)
-
-
-def test_rotation_matrices_match_scipy() -> None:
-    rng = np.random.default_rng(0)
-    quat = rng.normal(size=(50, 4))
-    expected = Rotation.from_quat(quat[:, [1, 2, 3, 0]]).as_matrix()
-    np.testing.assert_allclose(rotation_matrices(quat), expected, atol=1e-12)
 
 
 def test_the_wrench_rights_the_tilt_steers_the_yaw_and_pushes_along_the_command() -> None:

@@ -13,8 +13,10 @@ import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import EnvConfig
 from tgmp_train.envs.rewards import LEG_FLEX
+from tgmp_train.eval import walking
 from tgmp_train.eval.walking import (
     COMMANDS,
+    CommandResult,
     RunManifestError,
     WalkingEvalConfig,
     _env_config,
@@ -114,3 +116,16 @@ def test_a_manifest_from_another_version_is_refused_with_the_way_out(tmp_path: P
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(RunManifestError, match="no readable environment config"):
         run_env_config(checkpoint)
+
+
+def test_an_assisted_evaluation_records_its_level_and_gives_no_milestone_verdict(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    passing = CommandResult(1.0, 20.0, 0.0, 0.0, 0.0, 0.0, True, 0.6)
+    monkeypatch.setattr(walking, "evaluate", lambda cfg: dict.fromkeys(COMMANDS, passing))
+    for level, verdict, line in ((0.0, True, "milestone: passed"), (0.5, False, "not judged")):
+        output = tmp_path / f"eval_{level}.json"
+        walking.execute(WalkingEvalConfig(policy=tmp_path / "p.onnx", assist_level=level, output=output))
+        assert line in capsys.readouterr().out
+        payload = json.loads(output.read_text())
+        assert payload["passed"] is verdict and payload["assist_level"] == level

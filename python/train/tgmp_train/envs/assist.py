@@ -33,22 +33,9 @@ share exceeded `AssistConfig.raise_terminations`.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from tgmp_train.envs.config import AssistConfig
-
-
-def rotation_matrices(quat: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices of (N, 4) unit quaternions (w, x, y, z), body to world."""
-    q = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1),
-        ],
-        axis=1,
-    )
 
 
 class Assist:
@@ -98,9 +85,9 @@ class Assist:
         if not self.enabled:
             return np.zeros((n, 3)), np.zeros((n, 3))
         cfg, k = self.cfg, self.level
-        rot = rotation_matrices(quat)
-        omega = np.einsum("nij,nj->ni", rot, ang_vel_body)
-        z_base = rot[:, :, 2]
+        rot = Rotation.from_quat(quat, scalar_first=True)
+        omega = rot.apply(ang_vel_body)
+        z_base = rot.apply(np.array([0.0, 0.0, 1.0]))
         torque = cfg.kp_tilt * np.cross(z_base, np.array([0.0, 0.0, 1.0]))
         torque[:, :2] -= cfg.kd_tilt * omega[:, :2]
         torque[:, 2] = cfg.kv_yaw * (command[:, 2] - omega[:, 2])

@@ -426,7 +426,7 @@ class AssistConfig:
     """Start level in [0, 1] (0: off); the curriculum keeps the level in [0, start]."""
     kp_tilt: float = 1000.0
     """Torque per radian of base tilt at level 1, N m/rad (the robot's gravity torque about its
-    feet is about 450 N m/rad)."""
+    feet, m g h, is about 460 N m/rad: 52 kg, centre of mass about 0.9 m up)."""
     kd_tilt: float = 100.0
     """Torque per rad/s of the base's roll and pitch rates at level 1, N m s/rad."""
     kv_yaw: float = 50.0

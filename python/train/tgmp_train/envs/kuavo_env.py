@@ -43,7 +43,7 @@ from tgmp_train.envs.observations import (
     scale_privileged,
 )
 from tgmp_train.envs.pushes import PushSchedule
-from tgmp_train.envs.randomization import make_variants
+from tgmp_train.envs.randomization import make_variants, set_policy_gains
 from tgmp_train.envs.reference_init import ReferenceFrames
 from tgmp_train.envs.rewards import StepState, compute_rewards
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
@@ -102,7 +102,6 @@ class KuavoEnv:
             self.variants.models, cfg.sim.decimation, n, cfg.sim.nthread
         )
         self._init_geometry()
-        self._gain_level: float | None = None
         if evaluation:
             check_start_jitter(self.grid, cfg.evaluation)
         self._init_buffers()
@@ -165,6 +164,7 @@ class KuavoEnv:
         self.assist = Assist(cfg.assist, active=not self.evaluation)
         self.assist_force = np.zeros((n, 3))
         self.assist_torque = np.zeros((n, 3))
+        self._gain_level: float | None = None
         self._apply_assist_gains()
         self.feet_air_time = np.zeros((n, 2))
         self.touchdown_air_time = np.zeros((n, 2))
@@ -414,14 +414,7 @@ class KuavoEnv:
         if not (cfg.assist.kp or cfg.assist.kd) or self._gain_level == self.assist.level:
             return
         kp, kd = self.assist.gains(np.asarray(cfg.robot.kp), np.asarray(cfg.robot.kd))
-        act = self.layout.policy_actuators
-        for model, kp_scale, kd_scale in zip(
-            self.variants.models, self.variants.kp_scale, self.variants.kd_scale, strict=True
-        ):
-            # Position actuators: force = kp ctrl - kp q - kd qdot (gainprm[0], biasprm[1], biasprm[2]).
-            model.actuator_gainprm[act, 0] = kp * kp_scale
-            model.actuator_biasprm[act, 1] = -kp * kp_scale
-            model.actuator_biasprm[act, 2] = -kd * kd_scale
+        set_policy_gains(self.variants, self.layout.policy_actuators, kp, kd)
         self._gain_level = self.assist.level
 
     def _clear_actions(self, ids: np.ndarray) -> None:

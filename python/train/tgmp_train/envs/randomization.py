@@ -78,13 +78,8 @@ def make_variants(
         variant.body_ipos[base] += com[k]
         variant.geom_friction[layout.terrain_geoms, 0] = friction[k]
         variant.geom_friction[layout.robot_geoms, 0] = friction[k]
-        # Position actuators: force = kp ctrl - kp q - kd qdot (gainprm[0], biasprm[1], biasprm[2]).
-        policy = layout.policy_actuators
-        variant.actuator_gainprm[policy, 0] *= kp_scale[k]
-        variant.actuator_biasprm[policy, 1] *= kp_scale[k]
-        variant.actuator_biasprm[policy, 2] *= kd_scale[k]
         models.append(variant)
-    return Variants(
+    variants = Variants(
         models=models,
         mass=robot_mass + added,
         added_mass=added,
@@ -93,3 +88,25 @@ def make_variants(
         kp_scale=kp_scale,
         kd_scale=kd_scale,
     )
+    policy = layout.policy_actuators
+    set_policy_gains(
+        variants, policy, model.actuator_gainprm[policy, 0].copy(), -model.actuator_biasprm[policy, 2]
+    )
+    return variants
+
+
+def set_policy_gains(variants: Variants, actuators: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+    """Sets the policy joints' PD gains of every variant to ``kp``, ``kd`` ((26,) each) times the
+    variant's randomised factors.
+
+    Args:
+        variants: The model variants (edited in place).
+        actuators: (26,) actuator ids of the policy joints' position actuators.
+        kp: Stiffness, Nm/rad.
+        kd: Damping, Nm s/rad.
+    """
+    for model, kp_scale, kd_scale in zip(variants.models, variants.kp_scale, variants.kd_scale, strict=True):
+        # Position actuators: force = kp ctrl - kp q - kd qdot (gainprm[0], biasprm[1], biasprm[2]).
+        model.actuator_gainprm[actuators, 0] = kp * kp_scale
+        model.actuator_biasprm[actuators, 1] = -kp * kp_scale
+        model.actuator_biasprm[actuators, 2] = -kd * kd_scale
