@@ -10,15 +10,9 @@ targets of the 26 policy joints (+ 2 head joints) and the external wrench on eve
 (`xfrc_applied`, used for pushes). Action delay is expressed in that control sequence: the first
 `delay` physics steps still hold the previous targets.
 
-MuJoCo Warp plan (GPU, thousands of robots): `mujoco-warp` puts the same compiled `MjModel` on the
-GPU (`mjw.put_model`) and a batch of `nworld` data (`mjw.put_data(..., nworld=N)`); per-world model
-fields (`body_mass`, `body_ipos`, `geom_friction`) are batched by expanding their leading axis, which
-replaces the model variants here. A `MujocoWarpBackend` implements the same four members:
-`set_state` writes `qpos`/`qvel` of the reset worlds, `step` writes `ctrl` and `xfrc_applied` and
-calls `mjw.step` `decimation` times inside one captured CUDA graph, and `qpos`/`qvel`/`sensordata`
-are zero-copy torch views of the warp arrays (`wp.to_torch`). The environment code above the backend
-is unchanged; its numpy arithmetic moves to torch on the same device (the tgmp geometry calls
-stay on the CPU and take the base/foot poses, 3N + 2N x 9 x 7 rays per step).
+`warp_backend.MujocoWarpBackend` (`SimConfig.backend = "warp"`) implements the same interface with
+MuJoCo Warp: the robots are the worlds of one model on a GPU (or warp's CPU device), the variants'
+fields batched per world. `make_backend` builds the one a `SimConfig` names.
 """
 
 from __future__ import annotations
@@ -29,6 +23,8 @@ from typing import Protocol
 import mujoco
 import numpy as np
 from mujoco import rollout
+
+from tgmp_train.envs.config import SimConfig
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
@@ -57,6 +53,14 @@ class PhysicsBackend(Protocol):
 
     def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
         """Let robots `ids` ((K,)) use model variants `variants` ((K,) ints)."""
+        ...
+
+    def refresh_variants(self) -> None:
+        """Take up the variant models' fields after they were edited in place."""
+        ...
+
+    def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
+        """Recompute the sensors of robots `ids` at their state with controls `ctrl` ((K, nu))."""
         ...
 
     def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
@@ -141,6 +145,9 @@ class MujocoRolloutBackend:
         chosen[ids] = self._models[variants]
         self._model_list = chosen.tolist()
 
+    def refresh_variants(self) -> None:
+        """Nothing to do: `mujoco.rollout` steps the variant models themselves."""
+
     def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
         """Recompute the sensors of robots `ids` at their state (`mj_forward` with `ctrl`, no pushes).
 
@@ -175,3 +182,18 @@ class MujocoRolloutBackend:
     def close(self) -> None:
         """Stop the thread pool."""
         self._pool.close()
+
+
+def make_backend(models: list[mujoco.MjModel], cfg: SimConfig, num_envs: int) -> PhysicsBackend:
+    """The physics backend `cfg.backend` names, over the model variants `models`.
+
+    Raises:
+        ImportError: `warp` was asked for without `mujoco-warp` installed.
+    """
+    if cfg.backend == "warp":
+        from tgmp_train.envs.warp_backend import MujocoWarpBackend
+
+        return MujocoWarpBackend(
+            models, cfg.decimation, num_envs, cfg.warp_device, cfg.warp_nconmax, cfg.warp_njmax
+        )
+    return MujocoRolloutBackend(models, cfg.decimation, num_envs, cfg.nthread)

@@ -117,6 +117,25 @@ class SimConfig:
     """Line-search iterations of the constraint solver."""
     max_model_variants: int = 64
     """Most distinct MjModel copies (domain-randomised mass/friction/CoM); robots share them round-robin."""
+    backend: str = "rollout"
+    """Physics backend: `rollout` (`mujoco.rollout` on the CPU) or `warp` (MuJoCo Warp on
+    `warp_device`; needs the `warp` extra)."""
+    warp_device: str | None = None
+    """Warp device of the `warp` backend ("cuda:0", "cpu", ...); None: warp's default (the first
+    GPU when there is one)."""
+    warp_nconmax: int = 64
+    """Contacts allocated per world by the `warp` backend."""
+    warp_njmax: int = 512
+    """Constraint rows allocated per world by the `warp` backend."""
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("rollout", "warp"):
+            raise ValueError(f"SimConfig.backend must be 'rollout' or 'warp', got {self.backend!r}")
+        if self.warp_nconmax < 1 or self.warp_njmax < 1:
+            raise ValueError(
+                "SimConfig.warp_nconmax and warp_njmax must be >= 1, "
+                f"got {self.warp_nconmax} and {self.warp_njmax}"
+            )
 
 
 @dataclass

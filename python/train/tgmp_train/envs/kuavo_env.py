@@ -28,7 +28,7 @@ import torch
 
 from tgmp_train.data.robot import RobotSpec
 from tgmp_train.envs.assist import Assist
-from tgmp_train.envs.backend import MujocoRolloutBackend, PhysicsBackend
+from tgmp_train.envs.backend import PhysicsBackend, make_backend
 from tgmp_train.envs.commands import CommandGenerator
 from tgmp_train.envs.config import HEAD_JOINTS, NUM_ACTIONS, POLICY_JOINTS, EnvConfig
 from tgmp_train.envs.curriculum import next_rows
@@ -62,7 +62,7 @@ class KuavoEnv:
     Args:
         cfg: Environment configuration.
         evaluation: Build the paper's evaluation tiles and protocol instead of the curriculum grid.
-        backend: Physics backend; default `MujocoRolloutBackend` over the scene's model variants.
+        backend: Physics backend; default the one `cfg.sim.backend` names, over the scene's model variants.
         device: Torch device of the returned tensors.
     """
 
@@ -98,9 +98,7 @@ class KuavoEnv:
         self.variants = make_variants(
             self.model, self.layout, dr, min(n, cfg.sim.max_model_variants), cfg.terrain.friction, self.rng
         )
-        self.backend: PhysicsBackend = backend or MujocoRolloutBackend(
-            self.variants.models, cfg.sim.decimation, n, cfg.sim.nthread
-        )
+        self.backend: PhysicsBackend = backend or make_backend(self.variants.models, cfg.sim, n)
         self._init_geometry()
         if evaluation:
             check_start_jitter(self.grid, cfg.evaluation)
@@ -415,6 +413,7 @@ class KuavoEnv:
             return
         kp, kd = self.assist.gains(np.asarray(cfg.robot.kp), np.asarray(cfg.robot.kd))
         set_policy_gains(self.variants, self.layout.policy_actuators, kp, kd)
+        self.backend.refresh_variants()
         self._gain_level = self.assist.level
 
     def _clear_actions(self, ids: np.ndarray) -> None:

@@ -1,0 +1,266 @@
+"""MuJoCo Warp physics: the N robots as the `nworld` worlds of one `mujoco_warp` model.
+
+`MujocoWarpBackend` implements `PhysicsBackend` (see `backend.py`) with `mujoco-warp` on any warp
+device: a CUDA GPU for training at scale, warp's CPU device for development and for the tests that
+compare it with `MujocoRolloutBackend`. It needs the optional extra `pip install
+"./python/train[warp]"` (`mujoco-warp`, `warp-lang`).
+
+One compiled `MjModel` is put on the device once (`mjw.put_model`). The domain-randomised fields
+of the model variants (mass and centre of mass of the bodies, geom friction, the position
+actuators' gains) become batched model fields with one row per world: `set_variants` copies a
+variant's row into the worlds that draw it, so a world is the same robot as a `mujoco.rollout` step
+with that variant's model. One `step` loads the open-loop control of each physics step (PD targets
+and body wrenches), calls `mjw.step` and stores the sensors, `decimation` times; on a CUDA device
+the whole sequence is captured once as a CUDA graph and replayed. Positions, velocities and sensors
+are copied to host float64 arrays after each `step` (warp computes in float32), which is what the
+environment's numpy arithmetic reads today.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import torch
+
+try:
+    import mujoco_warp as mjw
+    import warp as wp
+except ImportError as err:  # pragma: no cover - exercised only without the extra
+    raise ImportError(
+        'MujocoWarpBackend needs mujoco-warp and warp-lang: pip install "./python/train[warp]"'
+    ) from err
+
+VARIANT_FIELDS = ("body_mass", "body_ipos", "geom_friction", "actuator_gainprm", "actuator_biasprm")
+"""The `MjModel` fields in which model variants differ (see `randomization.make_variants`)."""
+
+
+@wp.kernel
+def _load_controls(
+    ctrl_seq: wp.array3d(dtype=float),
+    xfrc_seq: wp.array3d(dtype=wp.spatial_vector),
+    substep: int,
+    ctrl: wp.array2d(dtype=float),
+    xfrc: wp.array2d(dtype=wp.spatial_vector),
+):
+    world, body = wp.tid()
+    xfrc[world, body] = xfrc_seq[world, substep, body]
+    if body == 0:
+        for k in range(ctrl.shape[1]):
+            ctrl[world, k] = ctrl_seq[world, substep, k]
+
+
+@wp.kernel
+def _track_peaks(nacon: wp.array(dtype=int), nefc: wp.array(dtype=int), peak: wp.array(dtype=int)):
+    world = wp.tid()
+    if world == 0:
+        wp.atomic_max(peak, 0, nacon[0])
+    wp.atomic_max(peak, 1, nefc[world])
+
+
+@wp.kernel
+def _store_sensors(sensordata: wp.array2d(dtype=float), substep: int, out: wp.array3d(dtype=float)):
+    world, k = wp.tid()
+    out[world, substep, k] = sensordata[world, k]
+
+
+class WarpBackendError(RuntimeError):
+    """The Warp simulation cannot continue (its contact or constraint buffers overflowed)."""
+
+
+class MujocoWarpBackend:
+    """Physics on a warp device: N worlds of one `mujoco_warp` model.
+
+    Args:
+        models: Model variants (copies of one scene that differ only in `VARIANT_FIELDS`); the
+            first is put on the device, the others contribute their randomised fields.
+        decimation: Physics steps per `step`.
+        num_envs: N, the number of worlds.
+        device: Warp device ("cpu", "cuda", "cuda:0", ...); None takes warp's default.
+        nconmax: Contacts allocated per world (mujoco_warp pools them over the worlds).
+        njmax: Constraint rows allocated per world.
+        graph: Replay each `step` as a captured CUDA graph (ignored on the CPU device).
+
+    Raises:
+        ValueError: No models, a bad decimation or N, or variants that differ in size.
+    """
+
+    def __init__(
+        self,
+        models: list[mujoco.MjModel],
+        decimation: int,
+        num_envs: int,
+        device: str | None = None,
+        nconmax: int = 64,
+        njmax: int = 512,
+        graph: bool = True,
+    ):
+        if not models:
+            raise ValueError("MujocoWarpBackend needs at least one model")
+        if decimation < 1:
+            raise ValueError(f"decimation must be >= 1, got {decimation}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        base = models[0]
+        for k, model in enumerate(models):
+            sizes = (model.nq, model.nv, model.nu, model.nbody, model.ngeom, model.nsensordata)
+            if sizes != (base.nq, base.nv, base.nu, base.nbody, base.ngeom, base.nsensordata):
+                raise ValueError(f"model variant {k} differs in size from variant 0")
+        self.models = models
+        self.num_envs = num_envs
+        self.decimation = decimation
+        self.device = wp.get_device(device)
+        self._torch_device = wp.device_to_torch(self.device)
+        self._nq, self._nv, self._nu, self._nbody = base.nq, base.nv, base.nu, base.nbody
+        data = mujoco.MjData(base)
+        mujoco.mj_forward(base, data)
+        with wp.ScopedDevice(self.device):
+            self.model = mjw.put_model(base, batch_sizes={name: num_envs for name in VARIANT_FIELDS})
+            self.data = mjw.put_data(
+                base,
+                data,
+                nworld=num_envs,
+                nconmax=nconmax,
+                njmax=njmax,
+            )
+            # Peak contact count and constraint rows of the substeps of one `step`.
+            self._peak = wp.zeros(2, dtype=int)
+            self._ctrl_seq = wp.zeros((num_envs, decimation, base.nu), dtype=float)
+            self._xfrc_seq = wp.zeros((num_envs, decimation, base.nbody), dtype=wp.spatial_vector)
+            self._sensor_seq = wp.zeros((num_envs, decimation, max(base.nsensordata, 1)), dtype=float)
+        self._view = {
+            name: wp.to_torch(getattr(self.data, name))
+            for name in (
+                "qpos",
+                "qvel",
+                "time",
+                "act",
+                "qacc_warmstart",
+                "ctrl",
+                "xfrc_applied",
+                "sensordata",
+            )
+        }
+        self._ctrl_seq_t = wp.to_torch(self._ctrl_seq)
+        self._xfrc_seq_t = wp.to_torch(self._xfrc_seq)
+        self._sensor_seq_t = wp.to_torch(self._sensor_seq)
+        self._fields = {name: wp.to_torch(getattr(self.model, name)) for name in VARIANT_FIELDS}
+        self._variant_rows: dict[str, torch.Tensor] = {}
+        self._variant_of = np.zeros(num_envs, dtype=np.int64)
+        self.refresh_variants()
+
+        self.qpos = np.tile(data.qpos, (num_envs, 1))
+        self.qvel = np.tile(data.qvel, (num_envs, 1))
+        self.sensordata = np.zeros((num_envs, decimation, base.nsensordata))
+        self.sensordata[:] = data.sensordata
+        self._graph = None
+        self._use_graph = graph and self.device.is_cuda
+
+    @property
+    def robot_models(self) -> list[mujoco.MjModel]:
+        """(N,) the model variant each robot is stepped with."""
+        return [self.models[k] for k in self._variant_of.tolist()]
+
+    def refresh_variants(self) -> None:
+        """Re-reads the randomised fields of the variant models (after they were edited in place,
+        as `randomization.set_policy_gains` does) and writes them into every world."""
+        for name in VARIANT_FIELDS:
+            rows = np.stack([getattr(model, name) for model in self.models])
+            self._variant_rows[name] = torch.as_tensor(rows, dtype=torch.float32, device=self._torch_device)
+        self._write_variant_rows(np.arange(self.num_envs))
+
+    def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
+        """Let worlds `ids` ((K,)) run with the fields of model variants `variants` ((K,))."""
+        ids = np.asarray(ids, dtype=np.int64)
+        variants = np.asarray(variants, dtype=np.int64)
+        if variants.size and not (0 <= variants.min() and variants.max() < len(self.models)):
+            raise ValueError(f"model variant ids must lie in [0, {len(self.models)}), got {variants}")
+        self._variant_of[ids] = variants
+        self._write_variant_rows(ids)
+
+    def _write_variant_rows(self, ids: np.ndarray) -> None:
+        index = torch.as_tensor(ids, device=self._torch_device)
+        which = torch.as_tensor(self._variant_of[ids], device=self._torch_device)
+        for name, field in self._fields.items():
+            field[index] = self._variant_rows[name][which].reshape(field[index].shape)
+
+    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Overwrite the state of worlds `ids` with qpos (K, nq), qvel (K, nv); zero time,
+        activations and the solver's warm start."""
+        self.qpos[ids] = qpos
+        self.qvel[ids] = qvel
+        index = torch.as_tensor(np.asarray(ids, dtype=np.int64), device=self._torch_device)
+        self._view["qpos"][index] = torch.as_tensor(
+            self.qpos[ids], dtype=torch.float32, device=self._torch_device
+        )
+        self._view["qvel"][index] = torch.as_tensor(
+            self.qvel[ids], dtype=torch.float32, device=self._torch_device
+        )
+        for name in ("time", "act", "qacc_warmstart"):
+            self._view[name][index] = 0.0
+
+    def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
+        """Recompute the sensors of worlds `ids` at their state with controls `ctrl` ((K, nu)) and
+        no wrenches (`mjw.forward` runs on every world; only the rows of `ids` are kept)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        index = torch.as_tensor(ids, device=self._torch_device)
+        self._view["ctrl"][index] = torch.as_tensor(ctrl, dtype=torch.float32, device=self._torch_device)
+        self._view["xfrc_applied"][index] = 0.0
+        mjw.forward(self.model, self.data)
+        self.sensordata[ids, :] = self._view["sensordata"][index].cpu().numpy()[:, None]
+
+    def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
+        """Advance every world by `decimation` physics steps (see `PhysicsBackend.step`).
+
+        Raises:
+            WarpBackendError: A world needed more contacts or constraint rows than allocated.
+        """
+        n, dec = self.num_envs, self.decimation
+        self._ctrl_seq_t.copy_(torch.as_tensor(ctrl, dtype=torch.float32).reshape(n, dec, self._nu))
+        self._xfrc_seq_t.copy_(torch.as_tensor(xfrc, dtype=torch.float32).reshape(n, dec, self._nbody, 6))
+        if self._use_graph:
+            if self._graph is None:
+                with wp.ScopedDevice(self.device), wp.ScopedCapture() as capture:
+                    self._substeps()
+                self._graph = capture.graph
+            wp.capture_launch(self._graph)
+        else:
+            with wp.ScopedDevice(self.device):
+                self._substeps()
+        self._check_overflow()
+        self.qpos[:] = self._view["qpos"].cpu().numpy()
+        self.qvel[:] = self._view["qvel"].cpu().numpy()
+        self.sensordata[:] = self._sensor_seq_t[:, :, : self.sensordata.shape[2]].cpu().numpy()
+
+    def _substeps(self) -> None:
+        n, d = self.num_envs, self.data
+        self._peak.zero_()
+        for i in range(self.decimation):
+            wp.launch(
+                _load_controls,
+                dim=(n, self._nbody),
+                inputs=[self._ctrl_seq, self._xfrc_seq, i],
+                outputs=[d.ctrl, d.xfrc_applied],
+            )
+            mjw.step(self.model, d)
+            wp.launch(_track_peaks, dim=n, inputs=[d.nacon, d.nefc], outputs=[self._peak])
+            if d.sensordata.shape[1]:
+                wp.launch(
+                    _store_sensors,
+                    dim=d.sensordata.shape,
+                    inputs=[d.sensordata, i],
+                    outputs=[self._sensor_seq],
+                )
+
+    def _check_overflow(self) -> None:
+        d = self.data
+        ncon, nefc = (int(v) for v in self._peak.numpy())
+        if ncon > d.naconmax:
+            raise WarpBackendError(
+                f"{ncon} contacts over all worlds exceed the {d.naconmax} allocated: raise nconmax"
+            )
+        if nefc >= d.njmax:
+            raise WarpBackendError(f"a world filled all njmax = {d.njmax} constraint rows: raise njmax")
+
+    def close(self) -> None:
+        """Releases the captured graph (the device arrays go with the object)."""
+        self._graph = None
