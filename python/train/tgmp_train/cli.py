@@ -88,9 +88,7 @@ def run(command: Any) -> None:
     if tool is not None:
         tool(command)
     elif isinstance(command, TrainExpertConfig):
-        runner = train.build_expert_runner(command)
-        runner.learn()
-        runner.close()
+        _train(command, train.build_expert_runner)
     elif isinstance(command, CollectConfig):
         steps = train.collect(command)
         logger.info("wrote %d steps to %s", steps, command.output)
@@ -100,9 +98,7 @@ def run(command: Any) -> None:
         result = PriorRunner(command).learn()
         logger.info("held-out reconstruction %s; checkpoint %s", result["final"], result["checkpoint"])
     elif isinstance(command, TrainPolicyConfig):
-        runner = train.build_policy_runner(command)
-        runner.learn()
-        runner.close()
+        _train(command, train.build_policy_runner)
     else:
         from tgmp_train.export import export_onnx, verify_export
 
@@ -111,6 +107,25 @@ def run(command: Any) -> None:
         if command.verify:
             report = verify_export(actor_critic, command.output)
             logger.info("exported %s: %s", command.output, report)
+
+
+def _train(command: TrainExpertConfig | TrainPolicyConfig, build: Any) -> None:
+    """Builds and runs a training runner; under ``torchrun`` as one rank of a data-parallel run
+    (its own GPU, environment seed and random streams: see `tgmp_train.distributed`)."""
+    from tgmp_train import distributed
+
+    rank, size, device = distributed.init_from_environment(command.runner.device)
+    if size > 1:
+        command.runner.device = device
+        command.runner.seed += rank
+        command.env.seed += rank
+        logger.info("data-parallel rank %d of %d on %s", rank, size, device)
+    try:
+        runner = build(command)
+        runner.learn()
+        runner.close()
+    finally:
+        distributed.shutdown()
 
 
 def load_recipe(name: str, cls: type) -> Any:

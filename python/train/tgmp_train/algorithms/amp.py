@@ -24,6 +24,7 @@ from typing import Protocol
 import torch
 from torch import nn
 
+from tgmp_train import distributed
 from tgmp_train.algorithms.checks import check_finite, check_gradients
 from tgmp_train.modules.discriminator import Discriminator
 from tgmp_train.runners.protocol import MotionPrior
@@ -284,6 +285,7 @@ class AMP:
         check_finite("discriminator gradient penalty", penalty)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        distributed.average_gradients(self.disc.parameters())
         check_gradients("discriminator", self.disc.named_parameters())
         nn.utils.clip_grad_norm_(self.disc.parameters(), self.config.max_grad_norm)
         self.optimizer.step()

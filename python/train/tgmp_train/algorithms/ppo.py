@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 import torch
 from torch import nn
 
+from tgmp_train import distributed
 from tgmp_train.algorithms.amp import AMP
 from tgmp_train.algorithms.checks import check_finite, check_gradients
 from tgmp_train.algorithms.symmetry import Mirrors, TorchMirror
@@ -183,7 +184,7 @@ class PPO:
             terms, kl = self.losses(batch)
             for name, value in terms.items():
                 check_finite(f"PPO loss term '{name}'", value)
-            mean_kl = float(kl.mean())
+            mean_kl = distributed.mean(float(kl.mean()))
             if cfg.schedule == "adaptive":
                 self._adapt_learning_rate(mean_kl)
             loss = (
@@ -193,6 +194,7 @@ class PPO:
             )
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            distributed.average_gradients(self.actor_critic.parameters())
             check_gradients("actor-critic", self.actor_critic.named_parameters())
             nn.utils.clip_grad_norm_(self.actor_critic.parameters(), cfg.max_grad_norm)
             self.optimizer.step()

@@ -19,6 +19,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from tgmp_train import distributed
+
 #: Channels of the five convolutions of the terrain CNN f_cnn^d (3 x 3 kernels, padding 1).
 DISC_CNN_CHANNELS: tuple[int, ...] = (16, 32, 32, 64, 64)
 
@@ -53,16 +55,15 @@ class EmpiricalNormalization(nn.Module):
 
     @torch.no_grad()
     def update(self, x: torch.Tensor) -> None:
-        """Merges a batch into the running statistics (parallel Welford update).
+        """Merges a batch into the running statistics (parallel Welford update); in a
+        data-parallel run the batch is the union of every rank's `x`.
 
         Args:
             x: Features, shape (B, D), B >= 1.
         """
-        batch = x.shape[0]
-        if batch == 0:
+        if x.shape[0] == 0:
             return
-        batch_mean = x.mean(dim=0)
-        batch_var = x.var(dim=0, unbiased=False)
+        batch, batch_mean, batch_var = distributed.moments(x)
         total = self.count + batch
         ratio = (batch / total).to(x.dtype)
         delta = batch_mean - self.mean

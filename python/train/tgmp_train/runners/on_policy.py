@@ -39,6 +39,7 @@ import torch
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
+from tgmp_train import distributed
 from tgmp_train.algorithms.amp import AMP
 from tgmp_train.algorithms.checks import check_finite
 from tgmp_train.algorithms.ppo import PPO, PPOConfig
@@ -399,6 +400,10 @@ class OnPolicyRunner:
             self.load(resume)
         elif runner.init_from is not None:
             self.warm_start(runner.init_from)
+        # A data-parallel run starts every rank from rank 0's networks (and normalisers).
+        distributed.broadcast_parameters(self.actor_critic)
+        if amp is not None:
+            distributed.broadcast_parameters(amp.disc)
 
     def _to_device(self, obs: Observations) -> Observations:
         return Observations(
@@ -486,7 +491,8 @@ class OnPolicyRunner:
             NonFiniteError: An observation, reward term, loss or gradient went NaN/inf.
         """
         total = max(0, self.cfg.max_iterations - self.iteration) if num_iterations is None else num_iterations
-        if self.cfg.tensorboard and self._writer is None:
+        main = distributed.is_main()
+        if self.cfg.tensorboard and self._writer is None and main:
             self._writer = SummaryWriter(log_dir=str(self.cfg.log_dir))
         obs = self._to_device(self.env.reset())
         check_observations("env.reset", obs, self.env.num_envs, self.env.num_privileged_obs)
@@ -495,7 +501,8 @@ class OnPolicyRunner:
         )
         start = self.iteration
         run: list[dict[str, float]] = []
-        bar = tqdm(range(start, start + total), disable=not self.cfg.progress, desc="train", unit="it")
+        shown = self.cfg.progress and main
+        bar = tqdm(range(start, start + total), disable=not shown, desc="train", unit="it")
         for it in bar:
             t0 = time.perf_counter()
             self.actor_critic.train()
@@ -504,7 +511,7 @@ class OnPolicyRunner:
             stats.update(self.ppo.update(self.storage, self.amp))
             t2 = time.perf_counter()
             stats.update(episodes.stats())
-            steps = self.storage.num_steps * self.env.num_envs
+            steps = self.storage.num_steps * self.env.num_envs * distributed.world_size()
             stats["perf/steps_per_second"] = steps / (t2 - t0)
             stats["perf/collection_time"] = t1 - t0
             stats["perf/learn_time"] = t2 - t1
@@ -524,7 +531,7 @@ class OnPolicyRunner:
             if "episode/length" in stats:
                 postfix["ep_len"] = f"{stats['episode/length']:.0f}"
             bar.set_postfix(postfix)
-            if not self.cfg.progress:
+            if not self.cfg.progress and main:
                 # A background run's log gets one line per iteration instead of a progress bar.
                 logger.info(
                     "iteration %d, %d env steps, %.0f samples/s, %s",
@@ -549,28 +556,38 @@ class OnPolicyRunner:
         """Writes a checkpoint, then ``manifest.json`` beside it, and prunes old checkpoints.
 
         The checkpoint is written to a temporary name and renamed, so a kill during the write
-        leaves the previous checkpoints intact.
+        leaves the previous checkpoints intact. In a data-parallel run every rank calls this
+        (their environment and random streams are gathered into the checkpoint, each rank's
+        under ``rank_streams``) and rank 0 writes.
 
         Args:
             path: Destination ``.pt`` file (parent directories are created).
         """
-        path.parent.mkdir(parents=True, exist_ok=True)
         env_state = getattr(self.env, "state_dict", None)
+        streams = {
+            "env": env_state() if env_state is not None else {},
+            "torch_rng": torch.get_rng_state(),
+            "generator": self.generator.get_state(),
+        }
+        rank_streams = distributed.gather_objects(streams)
+        if not distributed.is_main():
+            return
+        path.parent.mkdir(parents=True, exist_ok=True)
         state = {
             "layout": CHECKPOINT_LAYOUT,
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "wall_time": self.wall_time,
-            "env": env_state() if env_state is not None else {},
+            **streams,
             "actor_critic": self.actor_critic.state_dict(),
             "optimizer": self.ppo.optimizer.state_dict(),
             "learning_rate": self.ppo.learning_rate,
             "actor_privileged": self.actor_critic.actor_privileged,
             "num_privileged_obs": self.env.num_privileged_obs,
             "policy_contract": self.env.policy_contract(),
-            "torch_rng": torch.get_rng_state(),
-            "generator": self.generator.get_state(),
         }
+        if distributed.active():
+            state["rank_streams"] = rank_streams
         if self.amp is not None:
             state["discriminator"] = self.amp.disc.state_dict()
             state["disc_optimizer"] = self.amp.optimizer.state_dict()
@@ -590,6 +607,7 @@ class OnPolicyRunner:
             "wall_time_s": self.wall_time,
             "git_commit": git_commit(),
             "num_envs": self.env.num_envs,
+            "world_size": distributed.world_size(),
             "metrics": {k: v for k, v in last.items() if math.isfinite(v)},
             "config": self.manifest_config,
         }
@@ -659,11 +677,25 @@ class OnPolicyRunner:
         self.iteration = int(state["iteration"])
         self.env_steps = int(state.get("env_steps", 0))
         self.wall_time = float(state.get("wall_time", 0.0))
-        load_env = getattr(self.env, "load_state_dict", None)
-        if load_env is not None and state.get("env"):
-            load_env(state["env"])
-        torch.set_rng_state(state["torch_rng"].cpu())
-        self.generator.set_state(state["generator"])
+        streams: dict | None = state
+        if distributed.active():
+            ranks = state.get("rank_streams")
+            if ranks is not None and len(ranks) == distributed.world_size():
+                streams = ranks[distributed.rank()]
+            elif distributed.rank() != 0:
+                logger.warning(
+                    "%s holds no environment streams for rank %d of %d: it keeps its own fresh ones",
+                    path,
+                    distributed.rank(),
+                    distributed.world_size(),
+                )
+                streams = None
+        if streams is not None:
+            load_env = getattr(self.env, "load_state_dict", None)
+            if load_env is not None and streams.get("env"):
+                load_env(streams["env"])
+            torch.set_rng_state(streams["torch_rng"].cpu())
+            self.generator.set_state(streams["generator"])
         if self.amp is not None:
             if "discriminator" not in state:
                 raise KeyError(f"checkpoint {path} holds no discriminator, but this run trains one")

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import torch
 
+from tgmp_train import distributed
+
 
 @dataclass
 class MiniBatch:
@@ -133,7 +135,8 @@ class RolloutStorage:
 
         ``delta_t = r_t + gamma (1 - done_t) V_t+1 - V_t``,
         ``A_t = delta_t + gamma lam (1 - done_t) A_t+1``, ``R_t = A_t + V_t``; the advantages are then
-        normalised to zero mean and unit variance over the whole buffer.
+        normalised to zero mean and unit variance over the whole buffer (over every rank's buffer in a
+        data-parallel run).
 
         Args:
             last_values: Values of the observations after the last step, shape (N,).
@@ -148,7 +151,12 @@ class RolloutStorage:
             advantage = delta + gamma * lam * not_done * advantage
             self.advantages[t] = advantage
         self.returns.copy_(self.advantages + self.values)
-        self.advantages.copy_((self.advantages - self.advantages.mean()) / (self.advantages.std() + 1e-8))
+        if distributed.active():
+            count, mean, var = distributed.moments(self.advantages.reshape(-1, 1))
+            std = torch.sqrt(var * count / (count - 1.0))
+        else:
+            mean, std = self.advantages.mean(), self.advantages.std()
+        self.advantages.copy_((self.advantages - mean) / (std + 1e-8))
 
     def mini_batches(
         self, num_mini_batches: int, num_epochs: int, generator: torch.Generator | None = None
