@@ -131,17 +131,30 @@ def _train(command: TrainExpertConfig | TrainPolicyConfig, build: Any) -> None:
 def load_recipe(name: str, cls: type) -> Any:
     """A config of class ``cls`` from a recipe: a TOML path, or the name of a shipped recipe.
 
+    A recipe may start from another: ``base = "walk_flat"`` takes that recipe's entries and lets
+    this file's entries replace them (tables merged key by key, everything else replaced).
+
     Args:
         name: ``path/to/file.toml`` or ``walk_flat`` (``tgmp_train/recipes/walk_flat.toml``).
         cls: The config dataclass.
 
     Returns:
-        The config, with the defaults of ``cls`` for every field the file does not set.
+        The config, with the defaults of ``cls`` for every field the recipes do not set.
 
     Raises:
         FileNotFoundError: No such file and no shipped recipe of that name (lists the shipped ones).
-        ValueError: The file is not valid TOML, or sets a field ``cls`` does not have (names it).
+        ValueError: A file is not valid TOML, sets a field ``cls`` does not have (names it), or the
+            chain of bases returns to a recipe already in it.
     """
+    data, path = _recipe_data(name, ())
+    try:
+        return from_dict(cls, data)
+    except ValueError as err:
+        raise ValueError(f"recipe {path}: {err}") from err
+
+
+def _recipe_data(name: str, chain: tuple[Path, ...]) -> tuple[dict, Path]:
+    """The entries of recipe ``name`` with its bases merged in, and the recipe's path."""
     path = Path(name)
     if not path.is_file():
         path = RECIPES_DIR / f"{name}.toml"
@@ -150,14 +163,31 @@ def load_recipe(name: str, cls: type) -> Any:
         raise FileNotFoundError(
             f"recipe {name!r}: no such file, and no shipped recipe of that name ({shipped})"
         )
+    path = path.resolve()
+    if path in chain:
+        raise ValueError(f"recipe {path}: its bases return to it ({' -> '.join(map(str, (*chain, path)))})")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"recipe {path}: not valid TOML: {err}") from err
-    try:
-        return from_dict(cls, data)
-    except ValueError as err:
-        raise ValueError(f"recipe {path}: {err}") from err
+    base = data.pop("base", None)
+    if base is None:
+        return data, path
+    if not isinstance(base, str):
+        raise ValueError(f"recipe {path}: base must be a recipe name or file, got {base!r}")
+    merged, _ = _recipe_data(base, (*chain, path))
+    return _merge(merged, data), path
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``base`` with ``over``'s entries: tables merged recursively, other values replaced."""
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def parse(args: list[str]) -> Any:

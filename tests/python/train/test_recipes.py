@@ -41,3 +41,27 @@ def test_a_recipe_with_an_unknown_key_names_it(tmp_path: Path) -> None:
 def test_a_missing_recipe_lists_the_shipped_ones() -> None:
     with pytest.raises(FileNotFoundError, match="walk_flat"):
         load_recipe("no_such_recipe", TrainPolicyConfig)
+
+
+def test_the_assisted_recipe_is_its_base_plus_the_campaign_flags(tmp_path: Path) -> None:
+    """`walk_flat_assist` equals `walk_flat` with the flags the README gives the assisted arm."""
+    stiff_kp = "300 200 400 500 400 150 300 200 400 500 400 150 30 30 30 20 10 10 10 30 30 30 20 10 10 10"
+    stiff_kd = "10 8 10 12 8 6 10 8 10 12 8 6 3 3 3 3 3 3 3 3 3 3 3 3 3 3"
+    flags = (
+        "--env.termination.joint-limit-margin 0.1 --ppo.desired-kl 0.02 --env.gait-period-steps 40 "
+        "--env.rewards.weights.gait-contact 2.0 --env.rewards.weights.swing-height -50.0 "
+        "--env.rewards.weights.feet-air-time 0.0 --env.rewards.weights.gait-joint-ref 5.0 "
+        f"--env.assist.level 1.0 --env.assist.kp {stiff_kp} --env.assist.kd {stiff_kd} "
+        "--env.assist.lower-error 0.45"
+    ).split()
+    log = ["--runner.log-dir", str(tmp_path)]
+    assisted = parse(["train-policy", "--recipe", "walk_flat_assist", *log])
+    assert assisted == parse(["train-policy", "--recipe", "walk_flat", *flags, *log])
+    assert assisted != parse(["train-policy", "--recipe", "walk_flat", *log])
+
+
+def test_a_recipe_whose_bases_loop_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "a.toml").write_text(f'base = "{tmp_path / "b.toml"}"\n')
+    (tmp_path / "b.toml").write_text(f'base = "{tmp_path / "a.toml"}"\n[ppo]\nnum_mini_batches = 2\n')
+    with pytest.raises(ValueError, match="bases return"):
+        load_recipe(str(tmp_path / "a.toml"), TrainPolicyConfig)

@@ -30,6 +30,9 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
         'MujocoWarpBackend needs mujoco-warp and warp-lang: pip install "./python/train[warp]"'
     ) from err
 
+# Warp logs every kernel module it compiles or loads at INFO; keep its warnings and errors.
+wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+
 VARIANT_FIELDS = ("body_mass", "body_ipos", "geom_friction", "actuator_gainprm", "actuator_biasprm")
 """The `MjModel` fields in which model variants differ (see `randomization.make_variants`)."""
 
@@ -209,7 +212,18 @@ class MujocoWarpBackend:
         self.sensordata[ids, :] = self._view["sensordata"][index].cpu().numpy()[:, None]
 
     def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
-        """Advance every world by `decimation` physics steps (see `PhysicsBackend.step`).
+        """Advance every world by `decimation` physics steps (see `PhysicsBackend.step`) and copy
+        the new state and sensors to the host arrays (`advance`, then `download`).
+
+        Raises:
+            WarpBackendError: A world needed more contacts or constraint rows than allocated.
+        """
+        self.advance(ctrl, xfrc)
+        self.download()
+
+    def advance(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
+        """The device half of `step`: uploads the controls and runs the physics steps, leaving
+        the host arrays as they were (benchmarks time the two halves apart).
 
         Raises:
             WarpBackendError: A world needed more contacts or constraint rows than allocated.
@@ -227,6 +241,9 @@ class MujocoWarpBackend:
             with wp.ScopedDevice(self.device):
                 self._substeps()
         self._check_overflow()
+
+    def download(self) -> None:
+        """Copies positions, velocities and the sensors of every physics step to the host."""
         self.qpos[:] = self._view["qpos"].cpu().numpy()
         self.qvel[:] = self._view["qvel"].cpu().numpy()
         self.sensordata[:] = self._sensor_seq_t[:, :, : self.sensordata.shape[2]].cpu().numpy()
