@@ -119,6 +119,8 @@ def _train(command: TrainExpertConfig | TrainPolicyConfig, build: Any) -> None:
         command.runner.device = device
         command.runner.seed += rank
         command.env.seed += rank
+        if device.startswith("cuda") and command.env.sim.warp_device is None:
+            command.env.sim.warp_device = device  # each rank's worlds on its own GPU
         logger.info("data-parallel rank %d of %d on %s", rank, size, device)
     try:
         runner = build(command)
