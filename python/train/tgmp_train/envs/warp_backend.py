@@ -11,12 +11,16 @@ actuators' gains) become batched model fields with one row per world: `set_varia
 variant's row into the worlds that draw it, so a world is the same robot as a `mujoco.rollout` step
 with that variant's model. One `step` loads the open-loop control of each physics step (PD targets
 and body wrenches), calls `mjw.step` and stores the sensors, `decimation` times; on a CUDA device
-the whole sequence is captured once as a CUDA graph and replayed. Positions, velocities and sensors
+the whole sequence is captured once as a CUDA graph and replayed; torch (which writes states,
+controls and variant rows through zero-copy views) and warp share one CUDA stream, so their work
+is ordered. Positions, velocities and sensors
 are copied to host float64 arrays after each `step` (warp computes in float32), which is what the
 environment's numpy arithmetic reads today.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import mujoco
 import numpy as np
@@ -113,6 +117,9 @@ class MujocoWarpBackend:
         self.decimation = decimation
         self.device = wp.get_device(device)
         self._torch_device = wp.device_to_torch(self.device)
+        # One stream for torch's writes and warp's launches (a graph cannot be captured on the
+        # legacy default stream that torch uses unless told otherwise).
+        self._torch_stream = torch.cuda.Stream(self._torch_device) if self.device.is_cuda else None
         self._nq, self._nv, self._nu, self._nbody = base.nq, base.nv, base.nu, base.nbody
         data = mujoco.MjData(base)
         mujoco.mj_forward(base, data)
@@ -149,6 +156,7 @@ class MujocoWarpBackend:
         self._fields = {name: wp.to_torch(getattr(self.model, name)) for name in VARIANT_FIELDS}
         self._variant_rows: dict[str, torch.Tensor] = {}
         self._variant_of = np.zeros(num_envs, dtype=np.int64)
+        wp.synchronize_device(self.device)
         self.refresh_variants()
 
         self.qpos = np.tile(data.qpos, (num_envs, 1))
@@ -157,6 +165,16 @@ class MujocoWarpBackend:
         self.sensordata[:] = data.sensordata
         self._graph = None
         self._use_graph = graph and self.device.is_cuda
+        wp.synchronize_device(self.device)
+
+    def _on_device(self) -> contextlib.ExitStack:
+        """The device, and on CUDA the stream shared by torch and warp, for the calls inside."""
+        stack = contextlib.ExitStack()
+        stack.enter_context(wp.ScopedDevice(self.device))
+        if self._torch_stream is not None:
+            stack.enter_context(torch.cuda.stream(self._torch_stream))
+            stack.enter_context(wp.ScopedStream(wp.stream_from_torch(self._torch_stream)))
+        return stack
 
     @property
     def robot_models(self) -> list[mujoco.MjModel]:
@@ -166,10 +184,13 @@ class MujocoWarpBackend:
     def refresh_variants(self) -> None:
         """Re-reads the randomised fields of the variant models (after they were edited in place,
         as `randomization.set_policy_gains` does) and writes them into every world."""
-        for name in VARIANT_FIELDS:
-            rows = np.stack([getattr(model, name) for model in self.models])
-            self._variant_rows[name] = torch.as_tensor(rows, dtype=torch.float32, device=self._torch_device)
-        self._write_variant_rows(np.arange(self.num_envs))
+        with self._on_device():
+            for name in VARIANT_FIELDS:
+                rows = np.stack([getattr(model, name) for model in self.models])
+                self._variant_rows[name] = torch.as_tensor(
+                    rows, dtype=torch.float32, device=self._torch_device
+                )
+            self._write_variant_rows(np.arange(self.num_envs))
 
     def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
         """Let worlds `ids` ((K,)) run with the fields of model variants `variants` ((K,))."""
@@ -178,7 +199,8 @@ class MujocoWarpBackend:
         if variants.size and not (0 <= variants.min() and variants.max() < len(self.models)):
             raise ValueError(f"model variant ids must lie in [0, {len(self.models)}), got {variants}")
         self._variant_of[ids] = variants
-        self._write_variant_rows(ids)
+        with self._on_device():
+            self._write_variant_rows(ids)
 
     def _write_variant_rows(self, ids: np.ndarray) -> None:
         index = torch.as_tensor(ids, device=self._torch_device)
@@ -191,25 +213,25 @@ class MujocoWarpBackend:
         activations and the solver's warm start."""
         self.qpos[ids] = qpos
         self.qvel[ids] = qvel
-        index = torch.as_tensor(np.asarray(ids, dtype=np.int64), device=self._torch_device)
-        self._view["qpos"][index] = torch.as_tensor(
-            self.qpos[ids], dtype=torch.float32, device=self._torch_device
-        )
-        self._view["qvel"][index] = torch.as_tensor(
-            self.qvel[ids], dtype=torch.float32, device=self._torch_device
-        )
-        for name in ("time", "act", "qacc_warmstart"):
-            self._view[name][index] = 0.0
+        with self._on_device():
+            index = torch.as_tensor(np.asarray(ids, dtype=np.int64), device=self._torch_device)
+            for name, host in (("qpos", self.qpos), ("qvel", self.qvel)):
+                self._view[name][index] = torch.as_tensor(
+                    host[ids], dtype=torch.float32, device=self._torch_device
+                )
+            for name in ("time", "act", "qacc_warmstart"):
+                self._view[name][index] = 0.0
 
     def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
         """Recompute the sensors of worlds `ids` at their state with controls `ctrl` ((K, nu)) and
         no wrenches (`mjw.forward` runs on every world; only the rows of `ids` are kept)."""
         ids = np.asarray(ids, dtype=np.int64)
-        index = torch.as_tensor(ids, device=self._torch_device)
-        self._view["ctrl"][index] = torch.as_tensor(ctrl, dtype=torch.float32, device=self._torch_device)
-        self._view["xfrc_applied"][index] = 0.0
-        mjw.forward(self.model, self.data)
-        self.sensordata[ids, :] = self._view["sensordata"][index].cpu().numpy()[:, None]
+        with self._on_device():
+            index = torch.as_tensor(ids, device=self._torch_device)
+            self._view["ctrl"][index] = torch.as_tensor(ctrl, dtype=torch.float32, device=self._torch_device)
+            self._view["xfrc_applied"][index] = 0.0
+            mjw.forward(self.model, self.data)
+            self.sensordata[ids, :] = self._view["sensordata"][index].cpu().numpy()[:, None]
 
     def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
         """Advance every world by `decimation` physics steps (see `PhysicsBackend.step`) and copy
@@ -229,24 +251,25 @@ class MujocoWarpBackend:
             WarpBackendError: A world needed more contacts or constraint rows than allocated.
         """
         n, dec = self.num_envs, self.decimation
-        self._ctrl_seq_t.copy_(torch.as_tensor(ctrl, dtype=torch.float32).reshape(n, dec, self._nu))
-        self._xfrc_seq_t.copy_(torch.as_tensor(xfrc, dtype=torch.float32).reshape(n, dec, self._nbody, 6))
-        if self._use_graph:
-            if self._graph is None:
-                with wp.ScopedDevice(self.device), wp.ScopedCapture() as capture:
-                    self._substeps()
-                self._graph = capture.graph
-            wp.capture_launch(self._graph)
-        else:
-            with wp.ScopedDevice(self.device):
+        with self._on_device():
+            self._ctrl_seq_t.copy_(torch.as_tensor(ctrl, dtype=torch.float32).reshape(n, dec, self._nu))
+            self._xfrc_seq_t.copy_(torch.as_tensor(xfrc, dtype=torch.float32).reshape(n, dec, self._nbody, 6))
+            if not self._use_graph:
                 self._substeps()
-        self._check_overflow()
+            else:
+                if self._graph is None:
+                    with wp.ScopedCapture() as capture:
+                        self._substeps()
+                    self._graph = capture.graph
+                wp.capture_launch(self._graph)
+            self._check_overflow()
 
     def download(self) -> None:
         """Copies positions, velocities and the sensors of every physics step to the host."""
-        self.qpos[:] = self._view["qpos"].cpu().numpy()
-        self.qvel[:] = self._view["qvel"].cpu().numpy()
-        self.sensordata[:] = self._sensor_seq_t[:, :, : self.sensordata.shape[2]].cpu().numpy()
+        with self._on_device():
+            self.qpos[:] = self._view["qpos"].cpu().numpy()
+            self.qvel[:] = self._view["qvel"].cpu().numpy()
+            self.sensordata[:] = self._sensor_seq_t[:, :, : self.sensordata.shape[2]].cpu().numpy()
 
     def _substeps(self) -> None:
         n, d = self.num_envs, self.data
