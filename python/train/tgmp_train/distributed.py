@@ -101,8 +101,9 @@ def average_gradients(parameters: Iterable[torch.nn.Parameter]) -> None:
         offset += g.numel()
 
 
-def mean(value: float, device: torch.device | str = "cpu") -> float:
-    """The mean of a scalar over the ranks."""
+def mean(value: float, device: torch.device | str) -> float:
+    """The mean of a scalar over the ranks, reduced on `device` (NCCL reduces CUDA tensors only:
+    pass the device the training runs on)."""
     if not active():
         return value
     t = torch.tensor([value], dtype=torch.float64, device=device)

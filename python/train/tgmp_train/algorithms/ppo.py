@@ -184,7 +184,7 @@ class PPO:
             terms, kl = self.losses(batch)
             for name, value in terms.items():
                 check_finite(f"PPO loss term '{name}'", value)
-            mean_kl = distributed.mean(float(kl.mean()))
+            mean_kl = distributed.mean(float(kl.mean()), kl.device)
             if cfg.schedule == "adaptive":
                 self._adapt_learning_rate(mean_kl)
             loss = (
