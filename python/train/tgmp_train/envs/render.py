@@ -4,12 +4,19 @@ Run ``MUJOCO_GL=egl python -m tgmp_train.envs.render --out rollout.mp4`` (Mesa's
 headless CPU machine; OSMesa is not installed here). A path ending in ``.mp4`` is encoded with the
 ffmpeg binary of the optional `imageio-ffmpeg` package (extra ``tgmp-train[render]``); any other
 path is a folder that receives ``frame_00000.png`` ... (Pillow). The camera tracks robot 0.
-Actions are zero (the robot holds q0) unless a TorchScript policy taking the (N, 425) proprio and
-(N, 63) height scan is given.
+Actions are zero (the robot holds q0) unless a policy is given: a training checkpoint (``.pt``,
+``.pt.xz``) or an exported ``.onnx`` file, run on the environment of the run that wrote it (the
+``manifest.json`` beside a checkpoint: gains, gait clock, action scale), optionally with every
+robot's velocity command held. The training assistant is off unless ``--assist-level`` says.
+
+    tgmp-train render --policy models/walk_flat_s2/model_325.pt.xz --command 0.5 0 0 \
+        --seconds 8 --env.terrain.kinds flat --out docs/walk.mp4
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import os
 import subprocess
 from dataclasses import dataclass, field
@@ -40,14 +47,45 @@ class RenderArgs:
     height: int = 360
     """Frame height, pixels."""
     policy: Path | None = None
-    """TorchScript policy `(proprio, height_scan) -> action`; zero actions when absent."""
+    """A training checkpoint (`.pt`, `.pt.xz`) or an exported `.onnx` policy; zero actions when absent."""
+    env_from_run: bool = True
+    """Take the environment of the run that wrote `policy` (its `manifest.json`) except for the
+    number of robots and the terrain, which come from `env`."""
+    command: tuple[float, float, float] | None = None
+    """Hold every robot's command at (v_x m/s, v_y m/s, w_z rad/s); the environment's own
+    commands when absent."""
+    assist_level: float = 0.0
+    """Level of the training assistant held through the rollout (0: the policy on its own)."""
     evaluation: bool = False
     """Render the evaluation tiles instead of the training grid."""
     env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=1))
     """Environment configuration."""
 
 
-def render_rollout(env: KuavoEnv, seconds: float, width: int, height: int, policy=None) -> list[np.ndarray]:
+def render_env_config(args: RenderArgs) -> EnvConfig:
+    """The environment of a rendering: `args.env`, or the policy's run's with `args.env`'s number of
+    robots and terrain; the assistant held at `args.assist_level`; an ONNX policy's gait clock."""
+    from tgmp_train.eval.walking import run_env_config
+
+    from_run = run_env_config(args.policy) if args.policy is not None and args.env_from_run else None
+    env = copy.deepcopy(args.env)
+    if from_run is not None:
+        from_run.num_envs, from_run.terrain, from_run.seed = env.num_envs, env.terrain, env.seed
+        env = from_run
+    env.reference_init.fraction = 0.0
+    env.assist = dataclasses.replace(env.assist, level=args.assist_level, level_step=0.0)
+    if args.command is not None:
+        env.commands.resample_time = 1e9  # the held command is never resampled away
+    if args.policy is not None and args.policy.suffix == ".onnx":
+        from tgmp_train.export import read_contract
+
+        env.gait_period_steps = read_contract(args.policy).gait_period_steps
+    return env
+
+
+def render_rollout(
+    env: KuavoEnv, seconds: float, width: int, height: int, policy=None, command: np.ndarray | None = None
+) -> list[np.ndarray]:
     """Roll `env` out and render robot 0 after every policy step.
 
     Args:
@@ -56,6 +94,7 @@ def render_rollout(env: KuavoEnv, seconds: float, width: int, height: int, polic
         width: Frame width, pixels.
         height: Frame height, pixels.
         policy: Optional callable (proprio (N, 425), height_scan (N, 63)) -> (N, 26) tensor.
+        command: Optional (3,) velocity command held for every robot.
 
     Returns:
         Frames, each (height, width, 3) uint8.
@@ -68,6 +107,9 @@ def render_rollout(env: KuavoEnv, seconds: float, width: int, height: int, polic
     camera.trackbodyid = env.layout.base_body
     camera.distance, camera.azimuth, camera.elevation = 3.5, 135.0, -20.0
     obs = env.reset()
+    if command is not None:
+        env.commands[:] = command
+        obs = env.place(np.arange(env.num_envs), env.base_pos, env.base_quat, env.q)
     frames = []
     with torch.no_grad():
         for _ in range(int(round(seconds / env.dt))):
@@ -76,6 +118,8 @@ def render_rollout(env: KuavoEnv, seconds: float, width: int, height: int, polic
             else:
                 actions = policy(obs.proprio, obs.height_scan)
             obs, *_ = env.step(actions)
+            if command is not None:
+                env.commands[:] = command
             data.qpos[:] = env.backend.qpos[0]
             data.qvel[:] = env.backend.qvel[0]
             mujoco.mj_forward(model, data)
@@ -113,9 +157,12 @@ def write_frames(frames: list[np.ndarray], out: Path, fps: float) -> None:
 
 def execute(args: RenderArgs) -> None:
     """``tgmp-train render``: roll out, write the video or frames."""
-    env = KuavoEnv(args.env, evaluation=args.evaluation)
-    policy = torch.jit.load(str(args.policy)) if args.policy is not None else None
-    frames = render_rollout(env, args.seconds, args.width, args.height, policy)
+    from tgmp_train.eval.policies import load_policy
+
+    policy = load_policy(args.policy) if args.policy is not None else None
+    env = KuavoEnv(render_env_config(args), evaluation=args.evaluation)
+    command = np.asarray(args.command, dtype=np.float64) if args.command is not None else None
+    frames = render_rollout(env, args.seconds, args.width, args.height, policy, command)
     write_frames(frames, args.out, 1.0 / env.dt)
     env.close()
     print(f"wrote {len(frames)} frames to {args.out}")
