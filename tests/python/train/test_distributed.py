@@ -48,11 +48,10 @@ def _rollout(envs: slice) -> dict[str, torch.Tensor]:
     return {k: v[:, envs] if v.dim() > 1 else v[envs] for k, v in data.items()}
 
 
-def _update(envs: slice) -> dict[str, torch.Tensor]:
-    """One PPO update (with the privileged normaliser's update first) on the robots `envs` of the
-    fixed rollout, from networks seeded the same everywhere; returns what it changed."""
+def _networks() -> ActorCritic:
+    """Small actor-critic networks, the same on every call (seeded)."""
     torch.manual_seed(0)
-    ac = ActorCritic(
+    return ActorCritic(
         PROPRIO_DIM,
         SCAN_SHAPE,
         PRIVILEGED,
@@ -60,6 +59,12 @@ def _update(envs: slice) -> dict[str, torch.Tensor]:
         actor_hidden_dims=(32, 16),
         critic_hidden_dims=(32, 16),
     )
+
+
+def _update(envs: slice) -> dict[str, torch.Tensor]:
+    """One PPO update (with the privileged normaliser's update first) on the robots `envs` of the
+    fixed rollout, from networks seeded the same everywhere; returns what it changed."""
+    ac = _networks()
     distributed.broadcast_parameters(ac)
     ppo = PPO(ac, PPO_CFG, torch.Generator().manual_seed(1 + distributed.rank()))
     data = _rollout(envs)
@@ -119,16 +124,7 @@ def test_two_ranks_with_half_the_buffer_each_make_the_update_of_one_process_with
         torch.testing.assert_close(ranks[0][name], ranks[1][name], rtol=0, atol=0, msg=name)
         torch.testing.assert_close(ranks[0][name], single[name], rtol=1e-4, atol=1e-5, msg=name)
     # The update did move the networks, and one rank alone would have moved them elsewhere.
-    torch.manual_seed(0)
-    start = ActorCritic(
-        PROPRIO_DIM,
-        SCAN_SHAPE,
-        PRIVILEGED,
-        NUM_ACTIONS,
-        actor_hidden_dims=(32, 16),
-        critic_hidden_dims=(32, 16),
-    )
-    moved = single["params"] - torch.cat([p.detach().reshape(-1) for p in start.parameters()])
+    moved = single["params"] - torch.cat([p.detach().reshape(-1) for p in _networks().parameters()])
     assert moved.abs().max() > 1e-3
     half = _update(slice(0, ENVS // 2))
     assert (half["params"] - single["params"]).abs().max() > 1e-4
