@@ -17,6 +17,10 @@ import numpy as np
 from tgmp_train.envs.config import DomainRandConfig
 from tgmp_train.envs.scene import SceneLayout
 
+VARIANT_FIELDS = ("body_mass", "body_ipos", "geom_friction", "actuator_gainprm", "actuator_biasprm")
+"""The `MjModel` fields in which the variants of `make_variants` differ (`set_policy_gains` writes
+the last two); a backend that batches variants per world batches these."""
+
 
 @dataclass(frozen=True)
 class Variants:

@@ -26,6 +26,8 @@ import mujoco
 import numpy as np
 import torch
 
+from tgmp_train.envs.randomization import VARIANT_FIELDS
+
 try:
     import mujoco_warp as mjw
     import warp as wp
@@ -36,9 +38,6 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
 
 # Warp logs every kernel module it compiles or loads at INFO; keep its warnings and errors.
 wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
-
-VARIANT_FIELDS = ("body_mass", "body_ipos", "geom_friction", "actuator_gainprm", "actuator_biasprm")
-"""The `MjModel` fields in which model variants differ (see `randomization.make_variants`)."""
 
 
 @wp.kernel
@@ -151,8 +150,22 @@ class MujocoWarpBackend:
             )
         }
         self._ctrl_seq_t = wp.to_torch(self._ctrl_seq)
-        self._xfrc_seq_t = wp.to_torch(self._xfrc_seq)
-        self._sensor_seq_t = wp.to_torch(self._sensor_seq)
+        self._xfrc_seq_t = wp.to_torch(self._xfrc_seq).reshape(num_envs, decimation, base.nbody, 6)
+        self._sensor_seq_t = wp.to_torch(self._sensor_seq)[:, :, : base.nsensordata]
+        # Host sides of the per-step copies, allocated once: on the CPU device the device views
+        # themselves, on CUDA pinned buffers.
+        self._host = {
+            name: view
+            if not self.device.is_cuda
+            else torch.empty(view.shape, dtype=view.dtype, pin_memory=True)
+            for name, view in (
+                ("ctrl", self._ctrl_seq_t),
+                ("xfrc", self._xfrc_seq_t),
+                ("qpos", self._view["qpos"]),
+                ("qvel", self._view["qvel"]),
+                ("sensors", self._sensor_seq_t),
+            )
+        }
         self._fields = {name: wp.to_torch(getattr(self.model, name)) for name in VARIANT_FIELDS}
         self._variant_rows: dict[str, torch.Tensor] = {}
         self._variant_of = np.zeros(num_envs, dtype=np.int64)
@@ -250,10 +263,15 @@ class MujocoWarpBackend:
         Raises:
             WarpBackendError: A world needed more contacts or constraint rows than allocated.
         """
-        n, dec = self.num_envs, self.decimation
         with self._on_device():
-            self._ctrl_seq_t.copy_(torch.as_tensor(ctrl, dtype=torch.float32).reshape(n, dec, self._nu))
-            self._xfrc_seq_t.copy_(torch.as_tensor(xfrc, dtype=torch.float32).reshape(n, dec, self._nbody, 6))
+            for name, device_view, values in (
+                ("ctrl", self._ctrl_seq_t, ctrl),
+                ("xfrc", self._xfrc_seq_t, xfrc),
+            ):
+                host = self._host[name]
+                host.numpy()[...] = values.reshape(host.shape)
+                if host is not device_view:
+                    device_view.copy_(host, non_blocking=True)
             if not self._use_graph:
                 self._substeps()
             else:
@@ -267,9 +285,15 @@ class MujocoWarpBackend:
     def download(self) -> None:
         """Copies positions, velocities and the sensors of every physics step to the host."""
         with self._on_device():
-            self.qpos[:] = self._view["qpos"].cpu().numpy()
-            self.qvel[:] = self._view["qvel"].cpu().numpy()
-            self.sensordata[:] = self._sensor_seq_t[:, :, : self.sensordata.shape[2]].cpu().numpy()
+            for name, device_view, out in (
+                ("qpos", self._view["qpos"], self.qpos),
+                ("qvel", self._view["qvel"], self.qvel),
+                ("sensors", self._sensor_seq_t, self.sensordata),
+            ):
+                host = self._host[name]
+                if host is not device_view:
+                    host.copy_(device_view)
+                out[...] = host.numpy()
 
     def _substeps(self) -> None:
         n, d = self.num_envs, self.data
