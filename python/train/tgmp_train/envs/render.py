@@ -16,7 +16,6 @@ robot's velocity command held. The training assistant is off unless ``--assist-l
 from __future__ import annotations
 
 import copy
-import dataclasses
 import os
 import subprocess
 from dataclasses import dataclass, field
@@ -63,23 +62,16 @@ class RenderArgs:
 
 
 def render_env_config(args: RenderArgs) -> EnvConfig:
-    """The environment of a rendering: `args.env`, or the policy's run's with `args.env`'s number of
-    robots and terrain; the assistant held at `args.assist_level`; an ONNX policy's gait clock."""
-    from tgmp_train.eval.walking import run_env_config
+    """The environment of a rendering: the one the policy meets outside training
+    (`eval.walking.policy_env_config`; `args.env` without a policy or a run) with `args.env`'s
+    number of robots, terrain and seed."""
+    from tgmp_train.eval.walking import policy_env_config
 
-    from_run = run_env_config(args.policy) if args.policy is not None and args.env_from_run else None
-    env = copy.deepcopy(args.env)
-    if from_run is not None:
-        from_run.num_envs, from_run.terrain, from_run.seed = env.num_envs, env.terrain, env.seed
-        env = from_run
-    env.reference_init.fraction = 0.0
-    env.assist = dataclasses.replace(env.assist, level=args.assist_level, level_step=0.0)
+    env = policy_env_config(args.policy, args.env, args.env_from_run, args.assist_level)
+    env.num_envs, env.seed = args.env.num_envs, args.env.seed
+    env.terrain = copy.deepcopy(args.env.terrain)
     if args.command is not None:
         env.commands.resample_time = 1e9  # the held command is never resampled away
-    if args.policy is not None and args.policy.suffix == ".onnx":
-        from tgmp_train.export import read_contract
-
-        env.gait_period_steps = read_contract(args.policy).gait_period_steps
     return env
 
 

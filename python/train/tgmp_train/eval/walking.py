@@ -125,9 +125,29 @@ def run_env_config(policy: Path) -> EnvConfig | None:
         ) from err
 
 
+def policy_env_config(policy: Path | None, env: EnvConfig, from_run: bool, assist_level: float) -> EnvConfig:
+    """The environment a policy meets outside training: the one of the run that wrote it (when
+    `from_run` and a manifest is beside it) or a copy of `env`, with no reference starts, the
+    training assistant held at `assist_level` (0: off) and an ONNX policy's gait clock. Without a
+    policy: a copy of `env` with those settings.
+
+    Raises:
+        RunManifestError: See `run_env_config`.
+    """
+    run = run_env_config(policy) if policy is not None and from_run else None
+    out = copy.deepcopy(env) if run is None else run
+    out.reference_init.fraction = 0.0
+    out.assist = dataclasses.replace(out.assist, level=assist_level, level_step=0.0)
+    if policy is not None and policy.suffix == ".onnx":
+        # An exported policy carries its gait clock's period in its contract.
+        from tgmp_train.export import read_contract
+
+        out.gait_period_steps = read_contract(policy).gait_period_steps
+    return out
+
+
 def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
-    from_run = run_env_config(cfg.policy) if cfg.env_from_run else None
-    env = copy.deepcopy(cfg.env if from_run is None else from_run)
+    env = policy_env_config(cfg.policy, cfg.env, cfg.env_from_run, cfg.assist_level)
     env.num_envs = cfg.trials * len(COMMANDS)
     env.seed = cfg.seed
     env.sim.nthread = cfg.threads
@@ -136,13 +156,6 @@ def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
     env.domain_rand.push_interval = 0.0
     env.commands.resample_time = 1e9
     env.termination.episode_length = cfg.duration + 1.0
-    env.reference_init.fraction = 0.0
-    env.assist = dataclasses.replace(env.assist, level=cfg.assist_level, level_step=0.0)
-    if cfg.policy.suffix == ".onnx":
-        # An exported policy carries its gait clock's period in its contract.
-        from tgmp_train.export import read_contract
-
-        env.gait_period_steps = read_contract(cfg.policy).gait_period_steps
     return env
 
 
