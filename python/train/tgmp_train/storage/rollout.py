@@ -151,11 +151,8 @@ class RolloutStorage:
             advantage = delta + gamma * lam * not_done * advantage
             self.advantages[t] = advantage
         self.returns.copy_(self.advantages + self.values)
-        if distributed.active():
-            count, mean, var = distributed.moments(self.advantages.reshape(-1, 1))
-            std = torch.sqrt(var * count / (count - 1.0))
-        else:
-            mean, std = self.advantages.mean(), self.advantages.std()
+        count, mean, var = distributed.moments(self.advantages.reshape(-1, 1))
+        std = torch.sqrt(var * count / (count - 1.0))  # the unbiased standard deviation
         self.advantages.copy_((self.advantages - mean) / (std + 1e-8))
 
     def mini_batches(
