@@ -3,12 +3,11 @@
 For each number of worlds and each terrain (flat tiles; the whole training grid of eight kinds),
 with random PD targets around q0 (robots fall and lie on the ground as in early training):
 
-* warp physics: `MujocoWarpBackend.advance` alone (upload of the controls, `decimation` physics
-  steps, captured as a CUDA graph on a GPU);
-* warp + host copy: `step` (the above, then positions, velocities and sensors copied to the host
-  as float64, which the numpy environment reads); `host_copy_ms` times that copy alone;
-* warp env: `KuavoEnv.step` on the warp backend (physics, the round trip, the environment's numpy
-  arithmetic and the tgmp geometry calls on the host);
+* warp physics: `MujocoWarpBackend.step` alone (the controls copied into the device's sequence
+  buffers, `decimation` physics steps, captured as a CUDA graph on a GPU);
+* warp env: `KuavoEnv.step` on the warp backend (physics, the environment's torch arithmetic on
+  the device, the poses the tgmp geometry and observation calls need copied to the host and their
+  results back);
 * rollout physics: `mujoco.rollout` on the CPU's cores over the same model variants (the baseline).
 
 A control step is one robot advanced by one policy step. Run (the GPU run script does):
@@ -37,12 +36,16 @@ from tgmp_train.envs.kuavo_env import KuavoEnv
 TERRAINS = {"flat": ("flat",), "grid": TerrainConfig().kinds}
 
 
-def controls(env: KuavoEnv, steps: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, N, decimation, nu) random PD targets around q0 and zero wrenches."""
+def controls(env: KuavoEnv, steps: int, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """(steps, N, decimation, nu) random PD targets around q0 and zero wrenches, float64 on the
+    backend's device."""
     n, dec, m = env.num_envs, env.cfg.sim.decimation, env.model
     ctrl = np.zeros((steps, n, dec, m.nu))
-    ctrl[..., :26] = (env.q0 + env.action_scale * rng.uniform(-1.0, 1.0, size=(steps, n, 26)))[:, :, None]
-    return ctrl, np.zeros((n, dec, m.nbody, 6))
+    q0 = env.q0.cpu().numpy()
+    ctrl[..., :26] = (q0 + env.action_scale * rng.uniform(-1.0, 1.0, size=(steps, n, 26)))[:, :, None]
+    device = env.backend.device
+    xfrc = torch.zeros((n, dec, m.nbody, 6), dtype=torch.float64, device=device)
+    return torch.from_numpy(ctrl).to(device), xfrc
 
 
 def rate(fn, steps: int, num_envs: int, sync) -> float:
@@ -63,23 +66,20 @@ def bench(num_envs: int, terrain: str, device: str, steps: int, nthread: int) ->
     rng = np.random.default_rng(0)
     ctrl, xfrc = controls(env, steps, rng)
     backend = env.backend
-    start = backend.qpos.copy(), backend.qvel.copy()
-    ids = np.arange(num_envs)
+    start = backend.qpos.clone(), backend.qvel.clone()
+    ids = torch.arange(num_envs, device=backend.device)
 
     def sync() -> None:
-        wp.synchronize_device(backend.device)
+        wp.synchronize_device(backend.warp_device)
 
     result = {"num_envs": num_envs, "terrain": terrain}
-    result["warp_physics"] = rate(lambda k: backend.advance(ctrl[k], xfrc), steps, num_envs, sync)
-    backend.set_state(ids, *start)
-    result["warp_with_host_copy"] = rate(lambda k: backend.step(ctrl[k], xfrc), steps, num_envs, sync)
-    # The copy to the host alone, per policy step (calls per second of `download`, inverted).
-    result["host_copy_ms"] = 1e3 / rate(lambda k: backend.download(), steps, 1, sync)
+    result["warp_physics"] = rate(lambda k: backend.step(ctrl[k], xfrc), steps, num_envs, sync)
     actions = torch.from_numpy(rng.uniform(-1.0, 1.0, size=(steps, num_envs, 26)).astype(np.float32))
     env.reset()
     result["warp_env"] = rate(lambda k: env.step(actions[k]), steps, num_envs, sync)
     cpu = MujocoRolloutBackend(env.variants.models, cfg.sim.decimation, num_envs, nthread)
-    cpu.set_state(ids, *start)
+    cpu.set_state(ids.cpu(), start[0].cpu().double(), start[1].cpu().double())
+    ctrl, xfrc = ctrl.cpu(), xfrc.cpu()
     result["rollout_physics"] = rate(lambda k: cpu.step(ctrl[k], xfrc), steps, num_envs, lambda: None)
     cpu.close()
     env.close()
@@ -103,15 +103,15 @@ def main() -> None:
         "warp": wp.config.version,
     }
     print(json.dumps(header))
-    columns = ("warp_physics", "warp_with_host_copy", "warp_env", "rollout_physics")
-    print(f"{'N':>6} {'terrain':>7} " + " ".join(f"{c:>20}" for c in columns) + f" {'host copy ms':>13}")
+    columns = ("warp_physics", "warp_env", "rollout_physics")
+    print(f"{'N':>6} {'terrain':>7} " + " ".join(f"{c:>20}" for c in columns))
     rows = []
     for terrain in args.terrains:
         for n in args.sizes:
             row = bench(n, terrain, args.device, args.steps, args.nthread)
             rows.append(row)
             figures = " ".join(f"{row[c]:>20,.0f}" for c in columns)
-            print(f"{n:>6} {terrain:>7} {figures} {row['host_copy_ms']:>13.3f}", flush=True)
+            print(f"{n:>6} {terrain:>7} {figures}", flush=True)
     if args.out is not None:
         args.out.write_text(
             json.dumps({"machine": header, "control_steps_per_second": rows}, indent=2) + "\n"

@@ -70,7 +70,7 @@ def test_the_gait_clock_runs_per_robot_from_each_reset_and_pays_the_contact_sche
     steps = np.zeros(2, dtype=int)
     g = torch.Generator().manual_seed(2)
     for _ in range(60):
-        phase = env.gait_phase.copy()
+        phase = env.gait_phase.clone()
         obs, _, terminated, truncated, info = env.step(0.3 * torch.randn(2, 26, generator=g))
         steps = np.where((terminated | truncated).numpy(), 0, steps + 1)
         expected = (steps % 8) / 8
@@ -80,8 +80,8 @@ def test_the_gait_clock_runs_per_robot_from_each_reset_and_pays_the_contact_sche
         # The reward reads the phase the action was chosen on and the contacts it led to.
         if not (terminated | truncated).any():
             stance = gait_stance(phase, cfg.rewards.stance_fraction)
-            paid = env.dt * np.mean(env.foot_contact == stance, axis=1)
-            assert info["log"]["reward/gait_contact"] == pytest.approx(paid.mean(), rel=1e-12)
+            paid = env.dt * (env.foot_contact == stance).double().mean(dim=1)
+            assert info["log"]["reward/gait_contact"] == pytest.approx(float(paid.mean()), rel=1e-12)
     env.close()
 
 
@@ -96,13 +96,13 @@ def stiff_standing_env() -> KuavoEnv:
 
 def test_zero_action_at_q0_stands_for_two_seconds_with_stiff_legs() -> None:
     env = stiff_standing_env()
-    start = env.base_pos.copy()
+    start = env.base_pos.clone()
     for _ in range(int(round(2.0 / env.dt))):
         _, _, terminated, truncated, _ = env.step(torch.zeros(2, 26))
         assert not (terminated | truncated).any()
-    assert np.all(env.base_height > 0.8)
-    assert np.all(-env.projected_gravity[:, 2] > np.cos(0.15))  # tilted less than 0.15 rad
-    assert np.all(np.linalg.norm(env.base_pos[:, :2] - start[:, :2], axis=1) < 0.1)
+    assert bool((env.base_height > 0.8).all())
+    assert bool((-env.projected_gravity[:, 2] > np.cos(0.15)).all())  # tilted less than 0.15 rad
+    assert bool((torch.linalg.vector_norm(env.base_pos[:, :2] - start[:, :2], dim=1) < 0.1).all())
     env.close()
 
 
@@ -112,8 +112,8 @@ def test_feet_flat_on_flat_ground_pay_no_foothold_penalty() -> None:
     for _ in range(50):
         _, _, _, _, info = env.step(torch.zeros(2, 26))
     assert env.foot_contact.all()
-    assert np.all(env.d_sole < env.cfg.rewards.sole_threshold)
-    assert np.all(env.d_toe > env.cfg.rewards.toe_threshold)
+    assert bool((env.d_sole < env.cfg.rewards.sole_threshold).all())
+    assert bool((env.d_toe > env.cfg.rewards.toe_threshold).all())
     assert info["log"]["reward/foothold_toe"] == 0.0
     assert info["log"]["reward/foothold_sole"] == 0.0
     env.close()

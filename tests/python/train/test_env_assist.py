@@ -40,7 +40,8 @@ def test_the_wrench_rights_the_tilt_steers_the_yaw_and_pushes_along_the_command(
     ang_vel = np.array([[0.0, 0.5, 0.0], [0.0, 0.0, 0.1]])
     lin_vel = np.array([[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]])
     command = np.array([[0.5, 0.0, 0.0], [0.2, 0.0, 0.4]])
-    force, torque = assist.wrench(quat, ang_vel, lin_vel, command, np.array([0.0, np.pi / 2]))
+    inputs = (quat, ang_vel, lin_vel, command, np.array([0.0, np.pi / 2]))
+    force, torque = assist.wrench(*(torch.from_numpy(x) for x in inputs))
     # Tilt: z_base = (sin 0.1, 0, cos 0.1), z_base x z_world = (0, -sin 0.1, 0); the pitch rate in
     # the world frame is the body's, turned by 0.1 rad about y (still along y).
     expected = np.array([0.0, -1000.0 * np.sin(0.1) - 100.0 * 0.5, 0.0])
@@ -51,13 +52,15 @@ def test_the_wrench_rights_the_tilt_steers_the_yaw_and_pushes_along_the_command(
     np.testing.assert_allclose(force[1], 0.5 * np.array([0.0, 200.0 * 0.1, 0.0]), atol=1e-9)
     # The cap: a 2 m/s error asks 400 N, capped at 150 N in the error's direction.
     backward = np.array([[-2.0, 0.0, 0.0]])
-    force, _ = assist.wrench(quat[:1], np.zeros((1, 3)), lin_vel[:1], backward, np.zeros(1))
+    inputs = (quat[:1], np.zeros((1, 3)), lin_vel[:1], backward, np.zeros(1))
+    force, _ = assist.wrench(*(torch.from_numpy(x) for x in inputs))
     np.testing.assert_allclose(force[0], 0.5 * np.array([-150.0, 0.0, 0.0]), atol=1e-9)
 
 
 def test_level_zero_and_evaluation_give_no_wrench() -> None:
-    quat = np.array([[1.0, 0.0, 0.0, 0.0]])
-    args = (quat, np.ones((1, 3)), np.ones((1, 3)), np.ones((1, 3)), np.zeros(1))
+    quat = torch.tensor([[1.0, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    ones = torch.ones((1, 3), dtype=torch.float64)
+    args = (quat, ones, ones, ones, torch.zeros(1, dtype=torch.float64))
     for assist in (Assist(AssistConfig(level=0.0)), Assist(AssistConfig(level=1.0), active=False)):
         assert not assist.enabled
         force, torque = assist.wrench(*args)
@@ -66,8 +69,11 @@ def test_level_zero_and_evaluation_give_no_wrench() -> None:
 
 def test_the_curriculum_lowers_the_level_while_robots_track_and_raises_it_when_they_fall() -> None:
     assist = Assist(AssistConfig(level=0.6, window_steps=3, level_step=0.1, lower_error=0.2))
-    good, bad_error = np.full(100, 0.1), np.full(100, 0.5)
-    no_falls, falls = np.zeros(100, dtype=bool), np.arange(100) < 2
+    good, bad_error = (
+        torch.full((100,), 0.1, dtype=torch.float64),
+        torch.full((100,), 0.5, dtype=torch.float64),
+    )
+    no_falls, falls = torch.zeros(100, dtype=torch.bool), torch.arange(100) < 2
     log = assist.record(good, no_falls)
     assert log == {"assist/level": 0.6}
     for _ in range(2):
@@ -119,7 +125,7 @@ def test_the_assistant_holds_a_zero_action_robot_up_in_mujoco_and_shows_in_the_c
         worst = np.zeros(2)
         for _ in range(int(round(1.0 / env.dt))):
             obs, _, terminated, _, info = env.step(torch.zeros(2, 26))
-            angle = np.arccos(np.clip(-env.projected_gravity[:, 2], -1.0, 1.0))
+            angle = np.arccos(np.clip(-env.projected_gravity[:, 2].numpy(), -1.0, 1.0))
             worst = np.where(terminated.numpy(), np.inf, np.maximum(worst, angle))
         tilt[level] = worst
         assert info["log"]["assist/level"] == level
@@ -196,5 +202,5 @@ def test_at_level_one_the_helped_gains_hold_a_zero_action_robot_up() -> None:
     for _ in range(int(round(3.0 / env.dt))):
         _, _, terminated, _, _ = env.step(torch.zeros(2, 26))
         assert not terminated.any()
-    assert env.assist.level == 1.0 and np.all(env.base_height > 0.8)
+    assert env.assist.level == 1.0 and bool((env.base_height > 0.8).all())
     env.close()

@@ -49,16 +49,15 @@ def test_evaluation_starts_lie_within_the_configured_bounds_on_the_start_platfor
     along, across, yaw, dq = [], [], [], []
     for _ in range(4):
         env.reset()
-        start, heading = tiles.start[env.tile], tiles.heading[env.tile]
-        offset = env.base_pos[:, :2] - start[:, :2]
+        tile, base_pos = env.tile.numpy(), env.base_pos.numpy()
+        start, heading = tiles.start[tile], tiles.heading[tile]
+        offset = base_pos[:, :2] - start[:, :2]
         c, s = np.cos(heading), np.sin(heading)
         along.append(c * offset[:, 0] + s * offset[:, 1])
         across.append(-s * offset[:, 0] + c * offset[:, 1])
-        yaw.append(wrap(env.base_yaw - heading))
-        dq.append(env.q - env.q0)
-        np.testing.assert_allclose(
-            env.base_pos[:, 2], start[:, 2] + robot.base_height + robot.spawn_clearance
-        )
+        yaw.append(wrap(env.base_yaw.numpy() - heading))
+        dq.append((env.q - env.q0).numpy())
+        np.testing.assert_allclose(base_pos[:, 2], start[:, 2] + robot.base_height + robot.spawn_clearance)
     along, across, yaw, dq = (np.concatenate(x) for x in (along, across, yaw, dq))
     eps = 1e-9
     assert np.all(np.abs(along) <= ev.start_jitter_longitudinal + eps)
@@ -66,7 +65,8 @@ def test_evaluation_starts_lie_within_the_configured_bounds_on_the_start_platfor
     assert np.all(np.abs(yaw) <= ev.start_jitter_yaw + eps)
     assert np.all(np.abs(dq) <= ev.start_joint_noise + eps)
     limits = env.layout.joint_limits
-    assert np.all((env.q >= limits[:, 0]) & (env.q <= limits[:, 1]))
+    q = env.q.numpy()
+    assert np.all((q >= limits[:, 0]) & (q <= limits[:, 1]))
     # 32 draws per quantity spread over their range (uniform: each half is hit with certainty in practice).
     for x, half in ((along, 0.1), (across, 0.1), (yaw, 0.1), (dq, 0.02)):
         assert x.min() < -0.5 * half and x.max() > 0.5 * half
@@ -127,7 +127,7 @@ def test_jittered_robots_stand_on_every_evaluation_tile_under_zero_action() -> N
         env.reset()
         for _ in range(25):
             *_, info = env.step(torch.zeros(env.num_envs, 26))
-            assert np.all(info["outcome"] == Outcome.RUNNING), info["outcome"]
+            assert bool((info["outcome"] == Outcome.RUNNING).all()), info["outcome"]
     env.close()
 
 
@@ -143,9 +143,9 @@ def test_the_state_of_a_trials_last_step_is_reported_and_recorded() -> None:
     ref = {"q": [], "tau": [], "qdd": []}
     for _ in range(expected_steps):
         reference.step(torch.zeros(1, 26))
-        ref["q"].append(reference.q.copy())
-        ref["tau"].append(reference.tau.copy())
-        ref["qdd"].append(reference.qdd.copy())
+        ref["q"].append(reference.q.numpy().copy())
+        ref["tau"].append(reference.tau.numpy().copy())
+        ref["qdd"].append(reference.qdd.numpy().copy())
     ref = {k: np.concatenate(v) for k, v in ref.items()}  # (steps, 26)
     reference.close()
 
@@ -158,7 +158,7 @@ def test_the_state_of_a_trials_last_step_is_reported_and_recorded() -> None:
         np.testing.assert_array_equal(info["final_joint_pos"][0], ref["q"][step])
         np.testing.assert_array_equal(info["final_joint_torque"][0], ref["tau"][step])
         np.testing.assert_array_equal(info["final_joint_acc"][0], ref["qdd"][step])
-    assert not np.array_equal(env.q[0], ref["q"][-1]), "the robot was reset after its last step"
+    assert not np.array_equal(env.q[0].numpy(), ref["q"][-1]), "the robot was reset after its last step"
     env.close()
 
     adapter = KuavoEvaluationEnv(eval_env(seed=2, num_envs=1, kinds=("stage",), time_limit=time_limit))

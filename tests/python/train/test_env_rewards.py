@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from tgmp_train.envs import config as config_module
 from tgmp_train.envs.config import (
     REWARD_GROUPS,
@@ -31,7 +32,8 @@ URDF = Path(__file__).resolve().parents[3] / "assets" / "robots" / "kuavo_s45" /
 
 
 def constructed_state() -> StepState:
-    """Two robots; robot 0 carries hand-picked values, robot 1 is at rest."""
+    """Two robots; robot 0 carries hand-picked values, robot 1 is at rest (tensors, as the
+    environment hands them over)."""
     n = 2
     z = np.zeros((n, 26))
     q = z.copy()
@@ -55,7 +57,7 @@ def constructed_state() -> StepState:
     foot_force = np.zeros((n, 2, 3))
     foot_force[0, 0] = [0.0, 300.0, 400.0]  # |f| = 500 N
     foot_force[0, 1] = [0.0, 0.0, 650.0]
-    return StepState(
+    values = dict(
         base_lin_vel=np.array([[0.8, 0.1, 5.0], [0.0, 0.0, 0.0]]),
         base_ang_vel=np.array([[0.0, 0.0, 0.3], [0.0, 0.0, 0.0]]),
         projected_gravity=np.array([[0.0, 0.0, -1.0], [math.sin(1.2), 0.0, -math.cos(1.2)]]),
@@ -88,6 +90,7 @@ def constructed_state() -> StepState:
         gait_phase=np.array([0.25, 0.7]),
         q0=np.zeros(26),
     )
+    return StepState(**{name: torch.from_numpy(value) for name, value in values.items()})
 
 
 #: Thresholds the hand values below assume (set explicitly: the defaults may change).
@@ -162,11 +165,11 @@ def test_soft_joint_limits_penalise_the_outer_part_of_each_range() -> None:
 def test_each_term_matches_the_hand_value(name: str) -> None:
     value = REWARD_TERMS[name](constructed_state(), CFG)
     assert value.shape == (2,)
-    assert value[0] == pytest.approx(EXPECTED_ROBOT0[name], rel=1e-12, abs=1e-12)
+    assert float(value[0]) == pytest.approx(EXPECTED_ROBOT0[name], rel=1e-12, abs=1e-12)
 
 
 def test_terms_at_rest() -> None:
-    value = {name: fn(constructed_state(), CFG)[1] for name, fn in REWARD_TERMS.items()}
+    value = {name: float(fn(constructed_state(), CFG)[1]) for name, fn in REWARD_TERMS.items()}
     assert value["lin_vel_tracking"] == 1.0 and value["ang_vel_tracking"] == 1.0
     assert value["termination"] == 1.0
     # A toe distance of inf (no terrain below) and exactly the threshold give no penalty.
@@ -183,25 +186,27 @@ def test_single_stance_is_capped_and_needs_exactly_one_foot_down() -> None:
     long = dataclasses.replace(
         s, feet_air_time=s.feet_air_time * 4, feet_contact_time=s.feet_contact_time * 4
     )
-    assert REWARD_TERMS["single_stance"](long, CFG)[0] == CFG.air_time_target
-    both = dataclasses.replace(s, foot_contact=np.array([[True, True], [False, False]]))
-    assert REWARD_TERMS["single_stance"](both, CFG)[0] == 0.0
-    still = dataclasses.replace(s, command=np.zeros((2, 3)))
-    assert REWARD_TERMS["single_stance"](still, CFG)[0] == 0.0
+    assert float(REWARD_TERMS["single_stance"](long, CFG)[0]) == CFG.air_time_target
+    both = dataclasses.replace(s, foot_contact=torch.tensor([[True, True], [False, False]]))
+    assert float(REWARD_TERMS["single_stance"](both, CFG)[0]) == 0.0
+    still = dataclasses.replace(s, command=torch.zeros((2, 3), dtype=torch.float64))
+    assert float(REWARD_TERMS["single_stance"](still, CFG)[0]) == 0.0
 
 
 def test_gait_terms_follow_the_clock_schedule() -> None:
     s = constructed_state()
     # Robot 1, phase 0.7: the left foot swings (in the air: right), the right foot should stand.
-    assert REWARD_TERMS["gait_contact"](s, CFG)[1] == 0.5
+    assert float(REWARD_TERMS["gait_contact"](s, CFG)[1]) == 0.5
     # Only the scheduled swing foot off the ground pays: the left at 0.3 m.
-    assert REWARD_TERMS["swing_height"](s, CFG)[1] == pytest.approx((0.3 - 0.08) ** 2)
+    assert float(REWARD_TERMS["swing_height"](s, CFG)[1]) == pytest.approx((0.3 - 0.08) ** 2)
     np.testing.assert_array_equal(
-        gait_stance(np.array([0.0, 0.25, 0.52, 0.55, 0.99]), 0.55),
+        gait_stance(torch.tensor([0.0, 0.25, 0.52, 0.55, 0.99], dtype=torch.float64), 0.55),
         [[True, True], [True, False], [True, True], [False, True], [False, True]],
     )
     # Mid-swing of the left leg (phase 0.55 + 0.225): the full amplitude, the right leg at q0.
-    ref = gait_joint_reference(np.array([0.775]), np.zeros(26), CFG)
+    ref = gait_joint_reference(
+        torch.tensor([0.775], dtype=torch.float64), torch.zeros(26, dtype=torch.float64), CFG
+    )
     np.testing.assert_allclose(ref[0, :6], [0.0, 0.0, -0.25, 0.5, -0.25, 0.0], atol=1e-12)
     np.testing.assert_array_equal(ref[0, 6:], 0.0)
     no_clock = dataclasses.replace(s, gait_phase=None)
@@ -276,8 +281,8 @@ def test_weighted_sum_uses_the_paper_weights_and_dt() -> None:
     assert RewardTermWeights().gait_contact == 0.0 and RewardTermWeights().swing_height == 0.0
     assert RewardTermWeights().gait_joint_ref == 0.0
     expected = sum(paper[k] * dt * EXPECTED_ROBOT0[k] for k in paper)
-    assert total[0] == pytest.approx(expected, rel=1e-12)
-    assert terms["termination"][1] == pytest.approx(-200.0 * dt)
+    assert float(total[0]) == pytest.approx(expected, rel=1e-12)
+    assert float(terms["termination"][1]) == pytest.approx(-200.0 * dt)
 
 
 def test_termination_flags_on_a_constructed_state() -> None:
@@ -298,12 +303,12 @@ def test_termination_flags_on_a_constructed_state() -> None:
 
 def test_evaluation_outcomes() -> None:
     n = 5
-    none = np.zeros(n, dtype=bool)
-    flags = {k: none.copy() for k in ("non_foot_contact", "joint_limit", "joint_acc", "fall")}
+    none = torch.zeros(n, dtype=torch.bool)
+    flags = {k: none.clone() for k in ("non_foot_contact", "joint_limit", "joint_acc", "fall")}
     flags["non_foot_contact"][1] = True
     flags["joint_acc"][2] = True
-    reached = np.array([True, True, False, False, False])
-    elapsed = np.array([5.0, 5.0, 5.0, 20.0, 3.0])
+    reached = torch.tensor([True, True, False, False, False])
+    elapsed = torch.tensor([5.0, 5.0, 5.0, 20.0, 3.0], dtype=torch.float64)
     outcome = evaluation_outcome(flags, reached, elapsed, time_limit=20.0)
     assert outcome.tolist() == [
         Outcome.SUCCESS,

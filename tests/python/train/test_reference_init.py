@@ -132,7 +132,7 @@ def test_reference_resets_start_in_a_motion_frame_on_the_ground(walk_file: Path)
     frames = env.reference
     assert frames is not None
     # Joint positions and velocities are those of some frame, the base moves as that frame's does.
-    match = np.argmin(np.abs(env.q[:, None, :] - frames.q[None]).max(axis=2), axis=1)
+    match = np.argmin(np.abs(env.q.numpy()[:, None, :] - frames.q[None]).max(axis=2), axis=1)
     np.testing.assert_allclose(env.q, frames.q[match], atol=1e-12)
     np.testing.assert_allclose(env.qd, frames.qd[match], atol=1e-12)
     tilt = Rotation.from_quat(frames.tilt_quat[match], scalar_first=True)
@@ -158,13 +158,13 @@ def test_reference_resets_start_in_a_motion_frame_on_the_ground(walk_file: Path)
 
 def test_the_fraction_of_reference_resets_and_evaluation_starts(walk_file: Path) -> None:
     env = reference_env(walk_file, fraction=0.5, num_envs=200)
-    at_rest = np.all(env.qd == 0.0, axis=1)
+    at_rest = np.all(env.qd.numpy() == 0.0, axis=1)
     assert 70 <= int(at_rest.sum()) <= 130  # Binomial(200, 0.5): 5.6 standard deviations either side
-    np.testing.assert_allclose(env.q[at_rest], np.tile(env.q0, (int(at_rest.sum()), 1)))
+    np.testing.assert_allclose(env.q[at_rest], np.tile(env.q0.numpy(), (int(at_rest.sum()), 1)))
     env.close()
     evaluation = reference_env(walk_file, fraction=1.0, num_envs=8, evaluation=True)
     assert evaluation.reference is None
-    assert np.all(evaluation.qd == 0.0)
+    assert bool((evaluation.qd == 0.0).all())
     evaluation.close()
 
 
@@ -172,7 +172,7 @@ def test_robots_started_mid_stride_on_flat_tiles_are_commanded_to_walk_on(walk_f
     drawn = reference_env(walk_file, fraction=1.0, num_envs=16)
     matched = reference_env(walk_file, fraction=1.0, num_envs=16, match_command=True)
     np.testing.assert_allclose(matched.q, drawn.q)  # the same draws, the same frames
-    traversal = matched.grid.tiles.traversal[matched.tile]
+    traversal = matched.grid.tiles.traversal[matched.tile.numpy()]
     assert traversal.any() and not traversal.all()
     # The frame's forward speed (0.6 m/s less the central difference's chord), nothing else.
     flat = ~traversal
@@ -181,6 +181,6 @@ def test_robots_started_mid_stride_on_flat_tiles_are_commanded_to_walk_on(walk_f
     np.testing.assert_allclose(matched.commands[~traversal, 1:], 0.0)
     # Traversal tiles keep their forward-speed command with heading hold.
     np.testing.assert_allclose(matched.commands[traversal], drawn.commands[traversal])
-    assert not np.allclose(drawn.commands[~traversal], matched.commands[~traversal])
+    assert not np.allclose(drawn.commands[~traversal].numpy(), matched.commands[~traversal].numpy())
     drawn.close()
     matched.close()

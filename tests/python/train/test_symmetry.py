@@ -114,14 +114,14 @@ def test_the_environment_observes_the_mirrored_robot_as_the_mirrored_observation
     env = KuavoEnv(cfg)
     rng = np.random.default_rng(2)
     limits = env.layout.joint_limits
-    q = np.clip(env.q0 + rng.uniform(-0.2, 0.2, size=26), limits[:, 0], limits[:, 1])
+    q = np.clip(env.q0.numpy() + rng.uniform(-0.2, 0.2, size=26), limits[:, 0], limits[:, 1])
     roll = 0.05
     quat = np.array(
         [[np.cos(roll / 2), np.sin(roll / 2), 0.0, 0.0], [np.cos(roll / 2), -np.sin(roll / 2), 0.0, 0.0]]
     )
     base = np.array([[0.0, 0.0, 1.2], [0.0, 0.0, 1.2]])
-    base[:, :2] = env.spawn_xy
-    env.commands[1] = env.commands[0] * np.array([1.0, -1.0, -1.0])
+    base[:, :2] = env.spawn_xy.numpy()
+    env.commands[1] = env.commands[0] * torch.tensor([1.0, -1.0, -1.0], dtype=torch.float64)
     obs = env.place(np.array([0, 1]), base, quat, np.stack([q, mirrors.actions.apply_numpy(q)]))
     proprio = obs.proprio.numpy().astype(np.float64)
     np.testing.assert_allclose(proprio[1], mirrors.proprio.apply_numpy(proprio[0]), atol=1e-5)

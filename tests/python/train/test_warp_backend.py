@@ -42,13 +42,15 @@ def controls(env: KuavoEnv, targets: np.ndarray) -> np.ndarray:
     """(N, decimation, nu) controls holding the policy joints at `targets` ((N, 26))."""
     ctrl = np.zeros((env.num_envs, env.cfg.sim.decimation, env.model.nu))
     ctrl[:, :, :26] = targets[:, None]
-    ctrl[:, :, env._head_act] = env._head_target
+    ctrl[:, :, env._head_act.numpy()] = env._head_target.numpy()
     return ctrl
 
 
 def feet_found(env: KuavoEnv, sensordata: np.ndarray) -> np.ndarray:
     """(N, decimation, 2) bool: each foot touches something, after each physics step."""
-    found = sensordata[:, :, env.layout.sensor_foot_contact].reshape(env.num_envs, -1, 2, 4)[..., 0]
+    found = np.asarray(sensordata)[:, :, env.layout.sensor_foot_contact].reshape(env.num_envs, -1, 2, 4)[
+        ..., 0
+    ]
     return found > 0
 
 
@@ -76,23 +78,23 @@ def test_pushed_and_squatting_robots_follow_the_rollout_backend_across_variants_
             warp.refresh_variants()
         phase = 0.5 - 0.5 * np.cos(2 * np.pi * k * env.dt)
         squat[3, [2, 8]], squat[3, [3, 9]], squat[3, [4, 10]] = -0.15 * phase, 0.3 * phase, -0.15 * phase
-        ctrl = controls(env, env.q0 + squat)
+        ctrl = controls(env, env.q0.numpy() + squat)
         for backend in (rollout, warp):
             backend.step(ctrl, push if 10 <= k < 35 else no_push)
         np.testing.assert_allclose(warp.qpos[:, :3], rollout.qpos[:, :3], atol=5e-3)
         np.testing.assert_allclose(warp.qpos[:, lay.qpos_joints], rollout.qpos[:, lay.qpos_joints], atol=2e-2)
         feet_agree.append(feet_found(env, warp.sensordata) == feet_found(env, rollout.sensordata))
-        qvel_error.append(warp.qvel[:, lay.qvel_joints] - rollout.qvel[:, lay.qvel_joints])
+        qvel_error.append((warp.qvel[:, lay.qvel_joints] - rollout.qvel[:, lay.qvel_joints]).numpy())
         torque_error.append(
-            warp.sensordata[:, :, lay.sensor_torque] - rollout.sensordata[:, :, lay.sensor_torque]
+            (warp.sensordata[:, :, lay.sensor_torque] - rollout.sensordata[:, :, lay.sensor_torque]).numpy()
         )
     assert np.mean(feet_agree) > 0.98
     assert np.sqrt(np.mean(np.square(qvel_error))) < 0.05  # rad/s; contact events make brief spikes
     assert np.mean(np.abs(torque_error)) < 0.5  # N m
     # Every robot stayed up, the push moved robot 1 forward and the twist turned robot 2, in both.
-    assert np.all(rollout.qpos[:, 2] > 0.75)
+    assert bool((rollout.qpos[:, 2] > 0.75).all())
     assert rollout.qpos[1, 0] - env.backend.qpos[1, 0] > 0.2
-    assert np.abs(warp.qpos[2, 3:7] - env.backend.qpos[2, 3:7]).max() > 0.02
+    assert (warp.qpos[2, 3:7] - env.backend.qpos[2, 3:7]).abs().max() > 0.02
     # Each world carries its own variant's halved knee gain.
     knee = lay.policy_actuators[3]
     world_kp = warp.model.actuator_gainprm.numpy()[:, knee, 0]
@@ -111,19 +113,19 @@ def test_contacts_at_stair_and_gap_edges_match_the_rollout_backend() -> None:
     n, dec, lay = env.num_envs, env.cfg.sim.decimation, env.layout
     xfrc = np.zeros((n, dec, env.model.nbody, 6))
     xfrc[:, :, lay.base_body, 0] = 120.0
-    ctrl = controls(env, np.tile(env.q0, (n, 1)))
+    ctrl = controls(env, np.tile(env.q0.numpy(), (n, 1)))
     feet_agree, robot_agree = [], []
     for _ in range(int(round(1.0 / env.dt))):
         for backend in (rollout, warp):
             backend.step(ctrl, xfrc)
         feet_agree.append(feet_found(env, warp.sensordata) == feet_found(env, rollout.sensordata))
-        robot = [b.sensordata[:, :, lay.sensor_robot_contact][..., 0] > 0 for b in (rollout, warp)]
+        robot = [(b.sensordata[:, :, lay.sensor_robot_contact][..., 0] > 0).numpy() for b in (rollout, warp)]
         robot_agree.append(robot[0] == robot[1])
     np.testing.assert_allclose(warp.qpos[:, :3], rollout.qpos[:, :3], atol=2e-2)
     assert np.mean(feet_agree) > 0.99
     assert np.mean(robot_agree) > 0.99
     # They did cross edges: every robot left its start by more than a stair tread.
-    assert np.all(rollout.qpos[:, 0] - env.backend.qpos[:, 0] > 0.5)
+    assert bool((rollout.qpos[:, 0] - env.backend.qpos[:, 0] > 0.5).all())
     rollout.close()
     warp.close()
 
@@ -158,15 +160,15 @@ def test_overflowing_buffers_and_bad_inputs_are_refused() -> None:
     )
     env = KuavoEnv(cfg)
     models, dec = env.variants.models, cfg.sim.decimation
-    ctrl = controls(env, np.tile(env.q0, (2, 1)))
+    ctrl = controls(env, np.tile(env.q0.numpy(), (2, 1)))
     xfrc = np.zeros((2, dec, env.model.nbody, 6))
     # The model's default pose (robot at the origin) has 18 contacts and 98 constraint rows, which
     # the buffers must hold; a robot sunk to its base in the ground has 23 and 118.
-    sunk = env.backend.qpos.copy()
+    sunk = env.backend.qpos.clone()
     sunk[:, env.layout.qpos_root + 2] = 0.0
     for kwargs, message in (({"nconmax": 18}, "contacts"), ({"njmax": 100}, "njmax")):
         warp = MujocoWarpBackend(models, dec, 2, device="cpu", **kwargs)
-        warp.set_state(np.arange(2), sunk, np.zeros_like(env.backend.qvel))
+        warp.set_state(np.arange(2), sunk, torch.zeros_like(env.backend.qvel))
         with pytest.raises(WarpBackendError, match=message):
             warp.step(ctrl, xfrc)
     with pytest.raises(ValueError, match="nconmax"):

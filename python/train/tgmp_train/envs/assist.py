@@ -33,7 +33,7 @@ share exceeded `AssistConfig.raise_terminations`.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import torch
 
 from tgmp_train.envs.config import AssistConfig
 
@@ -63,13 +63,13 @@ class Assist:
 
     def wrench(
         self,
-        quat: np.ndarray,
-        ang_vel_body: np.ndarray,
-        lin_vel_world: np.ndarray,
-        command: np.ndarray,
-        yaw: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The force and torque on each base at the current level.
+        quat: torch.Tensor,
+        ang_vel_body: torch.Tensor,
+        lin_vel_world: torch.Tensor,
+        command: torch.Tensor,
+        yaw: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The force and torque on each base at the current level (torch, on the inputs' device).
 
         Args:
             quat: (N, 4) base orientation (w, x, y, z).
@@ -81,23 +81,24 @@ class Assist:
         Returns:
             force (N, 3) in N and torque (N, 3) in N m, world frame.
         """
-        n = quat.shape[0]
+        zeros = torch.zeros_like(ang_vel_body)
         if not self.enabled:
-            return np.zeros((n, 3)), np.zeros((n, 3))
+            return zeros, zeros.clone()
         cfg, k = self.cfg, self.level
-        rot = Rotation.from_quat(quat, scalar_first=True)
-        omega = rot.apply(ang_vel_body)
-        z_base = rot.apply(np.array([0.0, 0.0, 1.0]))
-        torque = cfg.kp_tilt * np.cross(z_base, np.array([0.0, 0.0, 1.0]))
-        torque[:, :2] -= cfg.kd_tilt * omega[:, :2]
+        rot = _rotation_matrix(quat)
+        omega = (rot @ ang_vel_body[:, :, None])[:, :, 0]
+        # z_base x z_world = (z_base_y, -z_base_x, 0), z_base the matrix's last column.
+        torque = zeros.clone()
+        torque[:, 0] = cfg.kp_tilt * rot[:, 1, 2] - cfg.kd_tilt * omega[:, 0]
+        torque[:, 1] = cfg.kp_tilt * -rot[:, 0, 2] - cfg.kd_tilt * omega[:, 1]
         torque[:, 2] = cfg.kv_yaw * (command[:, 2] - omega[:, 2])
-        c, s = np.cos(yaw), np.sin(yaw)
+        c, s = torch.cos(yaw), torch.sin(yaw)
         vx, vy = command[:, 0], command[:, 1]
-        v_cmd = np.stack([c * vx - s * vy, s * vx + c * vy], axis=1)
+        v_cmd = torch.stack([c * vx - s * vy, s * vx + c * vy], dim=1)
         push = cfg.kv_propel * (v_cmd - lin_vel_world[:, :2])
-        norm = np.linalg.norm(push, axis=1, keepdims=True)
-        push *= np.minimum(1.0, cfg.max_propel / np.maximum(norm, 1e-12))
-        force = np.zeros((n, 3))
+        norm = torch.linalg.vector_norm(push, dim=1, keepdim=True)
+        push = push * torch.clamp(cfg.max_propel / torch.clamp(norm, min=1e-12), max=1.0)
+        force = zeros.clone()
         force[:, :2] = push
         return k * force, k * torque
 
@@ -111,7 +112,7 @@ class Assist:
             kd = kd + self.level * (np.asarray(self.cfg.kd) - kd)
         return kp, kd
 
-    def record(self, velocity_error: np.ndarray, terminated: np.ndarray) -> dict[str, float]:
+    def record(self, velocity_error: torch.Tensor, terminated: torch.Tensor) -> dict[str, float]:
         """Counts one policy step of N robots and moves the level at the end of a window.
 
         Args:
@@ -124,9 +125,9 @@ class Assist:
         """
         if self.cfg.level == 0.0:
             return {"assist/level": self.level}
-        self._error_sum += float(np.sum(velocity_error))
-        self._terminations += int(np.sum(terminated))
-        self._samples += velocity_error.size
+        self._error_sum += float(torch.sum(velocity_error))
+        self._terminations += int(torch.sum(terminated))
+        self._samples += velocity_error.numel()
         self._steps += 1
         if self._steps >= self.cfg.window_steps:
             error = self._error_sum / self._samples
@@ -155,3 +156,16 @@ class Assist:
                     f"{self.cfg.level}]"
                 )
             self.level = level
+
+
+def _rotation_matrix(quat: torch.Tensor) -> torch.Tensor:
+    """(N, 3, 3) rotation matrices of (N, 4) quaternions (w, x, y, z), normalised first."""
+    w, x, y, z = (quat / torch.linalg.vector_norm(quat, dim=1, keepdim=True)).unbind(dim=1)
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    rows = (
+        (x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)),
+        (2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)),
+        (2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2),
+    )
+    return torch.stack([torch.stack(row, dim=1) for row in rows], dim=1)

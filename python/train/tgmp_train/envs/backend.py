@@ -13,6 +13,11 @@ targets of the 26 policy joints (+ 2 head joints) and the external wrench on eve
 `warp_backend.MujocoWarpBackend` (`SimConfig.backend = "warp"`) implements the same interface with
 MuJoCo Warp: the robots are the worlds of one model on a GPU (or warp's CPU device), the variants'
 fields batched per world. `make_backend` builds the one a `SimConfig` names.
+
+Both expose their state as torch tensors on their `device` (the rollout backend: zero-copy views of
+its float64 numpy buffers on the CPU; the warp backend: views of its float32 device arrays) and
+take states, controls and wrenches as torch tensors, so the environment's arithmetic above them is
+one torch implementation on the backend's device.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from typing import Protocol
 
 import mujoco
 import numpy as np
+import torch
 from mujoco import rollout
 
 from tgmp_train.envs.config import SimConfig
@@ -33,25 +39,31 @@ _CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPL
 class PhysicsBackend(Protocol):
     """What the environment needs from a batched simulator.
 
+    Every array comes out as a torch tensor on `device` and goes in as one (``ids`` and
+    ``variants`` int64; floating inputs of any floating dtype, cast to the backend's); numpy
+    arrays are taken too (tests, benchmarks).
+
     Attributes:
         num_envs: N, the number of robots.
         decimation: Physics steps per `step` call.
-        qpos: (N, nq) positions after the last step.
-        qvel: (N, nv) velocities after the last step.
+        device: The torch device of the state tensors (and of every tensor passed in).
+        qpos: (N, nq) positions after the last step (a view of the backend's state).
+        qvel: (N, nv) velocities after the last step (a view of the backend's state).
         sensordata: (N, decimation, nsensordata) sensor values after each physics step of the last call.
     """
 
     num_envs: int
     decimation: int
-    qpos: np.ndarray
-    qvel: np.ndarray
-    sensordata: np.ndarray
+    device: torch.device
+    qpos: torch.Tensor
+    qvel: torch.Tensor
+    sensordata: torch.Tensor
 
-    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    def set_state(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """Overwrite the state of robots `ids` ((K,) ints) with qpos (K, nq), qvel (K, nv); zero time."""
         ...
 
-    def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
+    def set_variants(self, ids: torch.Tensor, variants: torch.Tensor) -> None:
         """Let robots `ids` ((K,)) use model variants `variants` ((K,) ints)."""
         ...
 
@@ -59,11 +71,11 @@ class PhysicsBackend(Protocol):
         """Take up the variant models' fields after they were edited in place."""
         ...
 
-    def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
+    def forward(self, ids: torch.Tensor, ctrl: torch.Tensor) -> None:
         """Recompute the sensors of robots `ids` at their state with controls `ctrl` ((K, nu))."""
         ...
 
-    def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
+    def step(self, ctrl: torch.Tensor, xfrc: torch.Tensor) -> None:
         """Advance every robot by `decimation` physics steps.
 
         Args:
@@ -75,6 +87,9 @@ class PhysicsBackend(Protocol):
 
 class MujocoRolloutBackend:
     """CPU physics: N states of one model family stepped by `mujoco.rollout` on a thread pool.
+
+    The state lives in float64 numpy arrays (what `mujoco.rollout` reads and writes); `qpos`,
+    `qvel` and `sensordata` are zero-copy torch views of them on the CPU.
 
     Args:
         models: Model variants (same size signature: copies of one scene with other parameters).
@@ -104,13 +119,21 @@ class MujocoRolloutBackend:
         scratch = mujoco.MjData(base)
         initial = np.empty(nstate)
         mujoco.mj_getState(base, scratch, initial, _STATE_SPEC)
+        self.device = torch.device("cpu")
         self.state = np.tile(initial, (num_envs, 1))
         self._out_state = np.empty((num_envs, decimation, nstate))
-        self.sensordata = np.zeros((num_envs, decimation, base.nsensordata))
+        self._sensordata = np.zeros((num_envs, decimation, base.nsensordata))
         self._control = np.zeros((num_envs, decimation, self._nu + 6 * self._nbody))
         # Offsets of qpos / qvel inside a FULLPHYSICS state vector: [time, qpos, qvel, act, ...].
         self._qpos_slice = slice(1, 1 + self._nq)
         self._qvel_slice = slice(1 + self._nq, 1 + self._nq + self._nv)
+        state = torch.from_numpy(self.state)
+        self.qpos = state[:, self._qpos_slice]
+        """(N, nq) positions (a view into the state array)."""
+        self.qvel = state[:, self._qvel_slice]
+        """(N, nv) velocities (a view into the state array)."""
+        self.sensordata = torch.from_numpy(self._sensordata)
+        """(N, decimation, nsensordata) sensors of the last call (a view of rollout's output array)."""
 
     @property
     def robot_models(self) -> list[mujoco.MjModel]:
@@ -122,50 +145,42 @@ class MujocoRolloutBackend:
         """Threads of the rollout pool."""
         return len(self._datas)
 
-    @property
-    def qpos(self) -> np.ndarray:
-        """(N, nq) positions (a view into the state array)."""
-        return self.state[:, self._qpos_slice]
-
-    @property
-    def qvel(self) -> np.ndarray:
-        """(N, nv) velocities (a view into the state array)."""
-        return self.state[:, self._qvel_slice]
-
-    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    def set_state(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """Overwrite the state of robots `ids` with qpos (K, nq), qvel (K, nv); zero time and activations."""
+        ids = np.asarray(ids)
         self.state[ids] = 0.0
-        self.state[ids, self._qpos_slice] = qpos
-        self.state[ids, self._qvel_slice] = qvel
+        self.state[ids, self._qpos_slice] = np.asarray(qpos)
+        self.state[ids, self._qvel_slice] = np.asarray(qvel)
 
-    def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
+    def set_variants(self, ids: torch.Tensor, variants: torch.Tensor) -> None:
         """Let robots `ids` use model variants `variants`."""
         chosen = np.empty(self.num_envs, dtype=object)
         chosen[:] = self._model_list
-        chosen[ids] = self._models[variants]
+        chosen[np.asarray(ids)] = self._models[np.asarray(variants)]
         self._model_list = chosen.tolist()
 
     def refresh_variants(self) -> None:
         """Nothing to do: `mujoco.rollout` steps the variant models themselves."""
 
-    def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
+    def forward(self, ids: torch.Tensor, ctrl: torch.Tensor) -> None:
         """Recompute the sensors of robots `ids` at their state (`mj_forward` with `ctrl`, no pushes).
 
         This loops over `ids` in Python: it runs for reset or placed robots only, never in `step`.
         """
         data = self._scratch
+        ctrl = np.asarray(ctrl)
         for k, i in enumerate(np.asarray(ids).tolist()):
             model = self._model_list[i]
             mujoco.mj_setState(model, data, self.state[i], _STATE_SPEC)
             data.ctrl[:] = ctrl[k]
             data.xfrc_applied[:] = 0.0
             mujoco.mj_forward(model, data)
-            self.sensordata[i, :] = data.sensordata
+            self._sensordata[i, :] = data.sensordata
 
-    def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
+    def step(self, ctrl: torch.Tensor, xfrc: torch.Tensor) -> None:
         """Advance every robot by `decimation` physics steps (see `PhysicsBackend.step`)."""
-        self._control[:, :, : self._nu] = ctrl
-        self._control[:, :, self._nu :] = xfrc.reshape(self.num_envs, self.decimation, -1)
+        self._control[:, :, : self._nu] = np.asarray(ctrl)
+        self._control[:, :, self._nu :] = np.asarray(xfrc).reshape(self.num_envs, self.decimation, -1)
         self._pool.rollout(
             self._model_list,
             self._datas,
@@ -175,7 +190,7 @@ class MujocoRolloutBackend:
             skip_checks=True,
             nstep=self.decimation,
             state=self._out_state,
-            sensordata=self.sensordata,
+            sensordata=self._sensordata,
         )
         self.state[:] = self._out_state[:, -1]
 

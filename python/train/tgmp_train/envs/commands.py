@@ -1,12 +1,15 @@
 """Velocity commands c_t = [v_x, v_y, w_z]: drawn per robot, held on flat tiles for
 `CommandConfig.resample_time`, and on traversal tiles a forward speed with a yaw rate that holds the
-tile's heading."""
+tile's heading. The commands are torch on the environment's device; the draws come from the
+environment's numpy generator on the host."""
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from tgmp_train.envs.config import CommandConfig
+from tgmp_train.envs.geometry import to_device
 
 
 class CommandGenerator:
@@ -19,6 +22,7 @@ class CommandGenerator:
         rng: The environment's generator (draws interleave with its other draws).
         traverse_speed: Fixed forward speed on traversal tiles (evaluation), m/s; None draws it
             from `cfg.traverse_speed`.
+        device: Torch device of the commands.
     """
 
     def __init__(
@@ -28,26 +32,28 @@ class CommandGenerator:
         dt: float,
         rng: np.random.Generator,
         traverse_speed: float | None = None,
+        device: torch.device | str = "cpu",
     ) -> None:
         self.cfg = cfg
         self.dt = dt
         self.rng = rng
         self.traverse_speed = traverse_speed
-        self.commands = np.zeros((num_envs, 3))
+        self.device = torch.device(device)
+        self.commands = torch.zeros((num_envs, 3), dtype=torch.float64, device=device)
         """(N, 3) the current commands, base frame (m/s, m/s, rad/s)."""
-        self.flat_mode = np.zeros(num_envs, dtype=np.int64)
+        self.flat_mode = torch.zeros(num_envs, dtype=torch.int64, device=device)
         """(N,) index into `cfg.flat_modes` of each robot's last flat-tile draw."""
-        self.timer = np.zeros(num_envs)
+        self.timer = torch.zeros(num_envs, dtype=torch.float64, device=device)
         """(N,) seconds until the next flat-tile resampling."""
 
-    def resample(self, ids: np.ndarray, traversal: np.ndarray) -> None:
+    def resample(self, ids: torch.Tensor, traversal: torch.Tensor) -> None:
         """New commands for robots ``ids``.
 
         Args:
             ids: (K,) robot indices.
             traversal: (K,) whether each robot's tile is a traversal tile.
         """
-        cfg, k = self.cfg, ids.size
+        cfg, k = self.cfg, ids.numel()
         if self.traverse_speed is not None:
             speed = np.full(k, self.traverse_speed)
         else:
@@ -58,24 +64,21 @@ class CommandGenerator:
         vy = self.rng.uniform(*cfg.lin_vel_y, size=k)
         wz = self.rng.uniform(0.0, 1.0, size=k)
         names = np.array(cfg.flat_modes)[mode]
-        straight = (names == "forward") | (names == "backward")
-        flat_vx = np.select(
-            [names == "forward", names == "backward"], [vx * vx_max, vx * vx_min], default=0.5 * vx * vx_max
-        )
-        flat_vy = np.where(straight, vy, 0.0)
-        flat_wz = np.select(
-            [names == "turn_left", names == "turn_right"],
-            [wz * cfg.ang_vel_z[1], wz * cfg.ang_vel_z[0]],
-            default=0.0,
-        )
         stand = self.rng.uniform(size=k) < cfg.standing_fraction
-        self.commands[ids, 0] = np.where(traversal, speed, np.where(stand, 0.0, flat_vx))
-        self.commands[ids, 1] = np.where(traversal, 0.0, np.where(stand, 0.0, flat_vy))
-        self.commands[ids, 2] = np.where(traversal, 0.0, np.where(stand, 0.0, flat_wz))
+        speed, vx, vy, wz, mode = (to_device(x, self.device) for x in (speed, vx, vy, wz, mode))
+        masks = (names == "forward", names == "backward", names == "turn_left", names == "turn_right", stand)
+        forward, backward, left, right, stand = (to_device(x, self.device) for x in masks)
+        zero = torch.zeros_like(vx)
+        flat_vx = torch.where(forward, vx * vx_max, torch.where(backward, vx * vx_min, 0.5 * vx * vx_max))
+        flat_vy = torch.where(forward | backward, vy, zero)
+        flat_wz = torch.where(left, wz * cfg.ang_vel_z[1], torch.where(right, wz * cfg.ang_vel_z[0], zero))
+        self.commands[ids, 0] = torch.where(traversal, speed, torch.where(stand, zero, flat_vx))
+        self.commands[ids, 1] = torch.where(traversal, zero, torch.where(stand, zero, flat_vy))
+        self.commands[ids, 2] = torch.where(traversal, zero, torch.where(stand, zero, flat_wz))
         self.flat_mode[ids] = mode
         self.timer[ids] = cfg.resample_time
 
-    def update(self, traversal: np.ndarray, heading_error: np.ndarray) -> None:
+    def update(self, traversal: torch.Tensor, heading_error: torch.Tensor) -> None:
         """One policy step: traversal tiles steer towards the tile heading, flat tiles whose timer
         ran out draw new commands.
 
@@ -84,9 +87,9 @@ class CommandGenerator:
             heading_error: (N,) tile heading minus base yaw, wrapped to [-pi, pi), rad.
         """
         cfg = self.cfg
-        hold = np.clip(cfg.heading_gain * heading_error, *cfg.ang_vel_z)
-        self.commands[:, 2] = np.where(traversal, hold, self.commands[:, 2])
+        hold = torch.clamp(cfg.heading_gain * heading_error, *cfg.ang_vel_z)
+        self.commands[:, 2] = torch.where(traversal, hold, self.commands[:, 2])
         self.timer -= self.dt
-        due = np.flatnonzero(~traversal & (self.timer <= 0.0))
-        if due.size:
+        due = torch.nonzero(~traversal & (self.timer <= 0.0)).flatten()
+        if due.numel():
             self.resample(due, traversal[due])

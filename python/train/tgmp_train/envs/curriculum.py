@@ -1,10 +1,12 @@
 """The terrain curriculum: a robot that crossed most of its tile moves one difficulty row up, one
 that covered much less than its command asked moves one row down, and one past the hardest row
-restarts on a random row (legged_gym's game-inspired curriculum on the paper's terrains)."""
+restarts on a random row (legged_gym's game-inspired curriculum on the paper's terrains). Torch on
+the environment's device; the random rows come from the environment's numpy generator."""
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from tgmp_train.envs.config import TerrainConfig
 from tgmp_train.envs.terrain_grid import TileTable
@@ -14,17 +16,17 @@ def next_rows(
     cfg: TerrainConfig,
     tiles: TileTable,
     num_rows: int,
-    row: np.ndarray,
-    tile: np.ndarray,
-    progress_xy: np.ndarray,
-    commanded_distance: np.ndarray,
+    row: torch.Tensor,
+    tile: torch.Tensor,
+    progress_xy: torch.Tensor,
+    commanded_distance: torch.Tensor,
     rng: np.random.Generator,
-) -> np.ndarray:
+) -> torch.Tensor:
     """The difficulty rows of robots whose episodes just ended.
 
     Args:
         cfg: Promotion and demotion fractions.
-        tiles: The grid's tile table.
+        tiles: The grid's tile table, as tensors on the device of ``row`` (`TileTable.to`).
         num_rows: Number of difficulty rows.
         row: (K,) each robot's current row.
         tile: (K,) each robot's tile id.
@@ -35,13 +37,14 @@ def next_rows(
     Returns:
         (K,) the new rows, in [0, num_rows).
     """
-    heading = np.stack([np.cos(tiles.heading[tile]), np.sin(tiles.heading[tile])], axis=1)
-    progress = np.sum(progress_xy * heading, axis=1)
-    length = np.sum(np.abs(tiles.size[tile] * heading), axis=1)
+    heading = torch.stack([torch.cos(tiles.heading[tile]), torch.sin(tiles.heading[tile])], dim=1)
+    progress = torch.sum(progress_xy * heading, dim=1)
+    length = torch.sum(torch.abs(tiles.size[tile] * heading), dim=1)
     traversal = tiles.traversal[tile]
     up = traversal & (progress > cfg.promote_fraction * length)
     down = traversal & (progress < cfg.demote_fraction * commanded_distance) & ~up
-    new = row + up.astype(np.int64) - down.astype(np.int64)
+    new = row + up.to(torch.int64) - down.to(torch.int64)
     solved = new >= num_rows
-    new[solved] = rng.integers(0, num_rows, size=int(solved.sum()))
-    return np.clip(new, 0, num_rows - 1)
+    draws = rng.integers(0, num_rows, size=int(solved.sum()))
+    new[solved] = torch.from_numpy(draws).to(new.device)
+    return torch.clamp(new, 0, num_rows - 1)

@@ -1,9 +1,13 @@
 """The evaluation protocol's geometry: jittered starts on each tile's start platform (checked to
-keep the robot's footprint on it), the goal-line test, and success rates per terrain."""
+keep the robot's footprint on it), the goal-line test, and success rates per terrain.
+
+The jittered starts are draws of the evaluation start stream, made on the host with the tile table's
+numpy columns; the goal-line test runs every step, in torch on the environment's device."""
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from tgmp_train.envs.config import EvalConfig
 from tgmp_train.envs.geometry import ground_below
@@ -96,16 +100,16 @@ def jittered_starts(
     return start, heading + yaw, q
 
 
-def crossed_goal(tiles: TileTable, tile: np.ndarray, base_xy: np.ndarray) -> np.ndarray:
+def crossed_goal(tiles: TileTable, tile: torch.Tensor, base_xy: torch.Tensor) -> torch.Tensor:
     """(N,) whether each robot's base has crossed its traversal tile's goal line.
 
     Args:
-        tiles: The tile table.
+        tiles: The tile table, as tensors on the device of ``tile`` (`TileTable.to`).
         tile: (N,) each robot's tile id.
         base_xy: (N, 2) base positions, m.
     """
     offset = base_xy - tiles.goal[tile, :2]
-    crossed = np.sum(offset * tiles.goal_direction[tile], axis=1) >= 0.0
+    crossed = torch.sum(offset * tiles.goal_direction[tile], dim=1) >= 0.0
     return crossed & tiles.traversal[tile]
 
 

@@ -6,15 +6,24 @@ Design (see README.md in this folder for the longer story):
   are N MuJoCo states of it, each spawned on its own tile and stepped together by
   `mujoco.rollout`'s C++ thread pool (`MujocoRolloutBackend`). Robots cannot collide with each other
   by construction, and domain randomisation of model fields picks one of a few model variants.
-* **No Python loop over robots.** Physics is one rollout call per step; everything after it is
-  numpy over the batch plus one call each into `tgmp` for the ray casts (base and foot heights), the
-  height scan, the foothold distances, the end-effector kinematics and the actor observation.
+* **No Python loop over robots.** Physics is one backend call per step; everything after it is
+  torch over the batch on the backend's device plus one call each into `tgmp` for the ray casts
+  (base and foot heights), the height scan, the foothold distances, the end-effector kinematics and
+  the actor observation.
+* **Torch on the backend's device, Rust on the host.** The state, the step state, rewards,
+  terminations, commands, pushes, the assistant, the curriculum, resets and the action pipeline are
+  one torch implementation on `PhysicsBackend.device` (the CPU for `mujoco.rollout`, the GPU for
+  MuJoCo Warp), in float64 on either backend (Warp's float32 state is promoted as it is read). The
+  `tgmp` calls run in Rust on the host: they get host numpy copies of just the poses and values they
+  take (zero-copy views on the CPU) and their results go back to the device. Random draws stay on
+  the environment's numpy generators (drawn on the host, moved to the device), so a seed gives the
+  same streams, and the same checkpoints, on either backend.
 * **PD inside the physics.** Actions become position targets `q* = q0 + scale * a` of MuJoCo
   position actuators (= the contract's clamped PD), held for `decimation` physics steps; action
   delay holds the previous targets for the first `delay` physics steps of a policy step.
 
-Everything the learner sees comes back as torch tensors (`EnvObs`), rewards per term are logged as
-`reward/<name>`.
+Everything the learner sees comes back as float32 torch tensors on the environment's `device`
+(`EnvObs`), rewards per term are logged as `reward/<name>`.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ from collections.abc import Callable
 import numpy as np
 import tgmp
 import torch
+from numpy.typing import ArrayLike
 
 from tgmp_train.data.robot import RobotSpec
 from tgmp_train.envs.assist import Assist
@@ -33,7 +43,7 @@ from tgmp_train.envs.commands import CommandGenerator
 from tgmp_train.envs.config import HEAD_JOINTS, NUM_ACTIONS, POLICY_JOINTS, EnvConfig
 from tgmp_train.envs.curriculum import next_rows
 from tgmp_train.envs.evaluation import check_start_jitter, crossed_goal, jittered_starts, success_rates
-from tgmp_train.envs.geometry import ground_below
+from tgmp_train.envs.geometry import ground_below, host, to_device
 from tgmp_train.envs.observations import (
     HISTORY_DIM,
     PRIVILEGED_DIM,
@@ -63,7 +73,8 @@ class KuavoEnv:
         cfg: Environment configuration.
         evaluation: Build the paper's evaluation tiles and protocol instead of the curriculum grid.
         backend: Physics backend; default the one `cfg.sim.backend` names, over the scene's model variants.
-        device: Torch device of the returned tensors.
+        device: Torch device of the returned observations, rewards and flags. The environment's own
+            buffers (`q`, `base_pos`, `commands`, ...) live on the backend's device (`sim_device`).
     """
 
     def __init__(
@@ -99,6 +110,7 @@ class KuavoEnv:
             self.model, self.layout, dr, min(n, cfg.sim.max_model_variants), cfg.terrain.friction, self.rng
         )
         self.backend: PhysicsBackend = backend or make_backend(self.variants.models, cfg.sim, n)
+        self.sim_device = self.backend.device
         self._init_geometry()
         if evaluation:
             check_start_jitter(self.grid, cfg.evaluation)
@@ -130,44 +142,62 @@ class KuavoEnv:
             self.reference = ReferenceFrames.load(ri, RobotSpec.from_urdf(cfg.robot.urdf))
 
     def _init_buffers(self) -> None:
-        n, cfg = self.num_envs, self.cfg
-        self.q0 = np.asarray(cfg.robot.q0, dtype=np.float64)
+        n, cfg, dev = self.num_envs, self.cfg, self.sim_device
+        f64 = {"dtype": torch.float64, "device": dev}
+        lay = self.layout
+        self.q0 = torch.tensor(cfg.robot.q0, **f64)
         self.action_scale = cfg.robot.action_scale
-        self._ctrl = np.zeros((n, cfg.sim.decimation, self.model.nu))
-        self._xfrc = np.zeros((n, cfg.sim.decimation, self.model.nbody, 6))
+        self._ctrl = torch.zeros((n, cfg.sim.decimation, self.model.nu), **f64)
+        self._xfrc = torch.zeros((n, cfg.sim.decimation, self.model.nbody, 6), **f64)
         head = [self.model.actuator(ROBOT_PREFIX + j.removesuffix("_joint") + "_pd").id for j in HEAD_JOINTS]
-        self._head_act = np.array(head)
-        self._head_target = np.array([0.0, cfg.robot.head_pitch])
-        self._head_qpos = np.array([self.model.joint(ROBOT_PREFIX + j).qposadr[0] for j in HEAD_JOINTS])
-        self._substep = np.arange(cfg.sim.decimation)
-        self.actions = np.zeros((n, NUM_ACTIONS))
-        self.last_actions = np.zeros((n, NUM_ACTIONS))
-        self.last_last_actions = np.zeros((n, NUM_ACTIONS))
-        self.targets = np.tile(self.q0, (n, 1))
-        self.last_qd = np.zeros((n, NUM_ACTIONS))
-        self.qdd = np.zeros((n, NUM_ACTIONS))
+        self._head_act = torch.tensor(head, device=dev)
+        self._head_target = torch.tensor([0.0, cfg.robot.head_pitch], **f64)
+        self._head_qpos = torch.tensor(
+            [self.model.joint(ROBOT_PREFIX + j).qposadr[0] for j in HEAD_JOINTS], device=dev
+        )
+        self._qpos_joints = torch.as_tensor(lay.qpos_joints, device=dev)
+        self._qvel_joints = torch.as_tensor(lay.qvel_joints, device=dev)
+        self._qpos0 = torch.as_tensor(self.model.qpos0, **f64)
+        self.joint_limits = torch.as_tensor(lay.joint_limits, **f64)
+        """(26, 2) the policy joints' position limits, rad."""
+        self._tiles = self.grid.tiles.to(dev)
+        self._added_mass = torch.as_tensor(self.variants.added_mass, **f64)
+        self._friction = torch.as_tensor(self.variants.friction, **f64)
+        self._com_offset = torch.as_tensor(self.variants.com_offset, **f64)
+        self._substep = torch.arange(cfg.sim.decimation, device=dev)
+        self.actions = torch.zeros((n, NUM_ACTIONS), **f64)
+        self.last_actions = torch.zeros_like(self.actions)
+        self.last_last_actions = torch.zeros_like(self.actions)
+        self.targets = self.q0.repeat(n, 1)
+        self.last_qd = torch.zeros_like(self.actions)
+        self.qdd = torch.zeros_like(self.actions)
         self.command_generator = CommandGenerator(
-            cfg.commands, n, self.dt, self.rng, cfg.evaluation.forward_speed if self.evaluation else None
+            cfg.commands,
+            n,
+            self.dt,
+            self.rng,
+            cfg.evaluation.forward_speed if self.evaluation else None,
+            device=dev,
         )
         self.commands = self.command_generator.commands
-        self.episode_time = np.zeros(n)
-        self.episode_steps = np.zeros(n, dtype=np.int64)
-        self.row = np.zeros(n, dtype=np.int64)
-        self.col = np.arange(n) % self.grid.num_cols
+        self.episode_time = torch.zeros(n, **f64)
+        self.episode_steps = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.row = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.col = torch.arange(n, device=dev) % self.grid.num_cols
         self.tile = self.grid.tile_id(self.row, self.col)
-        self.spawn_xy = np.zeros((n, 2))
-        self.variant = np.zeros(n, dtype=np.int64)
-        self.delay = np.zeros(n, dtype=np.int64)
-        self.pushes = PushSchedule(cfg.domain_rand, n, self.rng)
+        self.spawn_xy = torch.zeros((n, 2), **f64)
+        self.variant = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.delay = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.pushes = PushSchedule(cfg.domain_rand, n, self.rng, dev)
         self.assist = Assist(cfg.assist, active=not self.evaluation)
-        self.assist_force = np.zeros((n, 3))
-        self.assist_torque = np.zeros((n, 3))
+        self.assist_force = torch.zeros((n, 3), **f64)
+        self.assist_torque = torch.zeros((n, 3), **f64)
         self._gain_level: float | None = None
         self._apply_assist_gains()
-        self.feet_air_time = np.zeros((n, 2))
-        self.touchdown_air_time = np.zeros((n, 2))
-        self.feet_contact_time = np.zeros((n, 2))
-        self.episode_sums: dict[str, np.ndarray] = {}
+        self.feet_air_time = torch.zeros((n, 2), **f64)
+        self.touchdown_air_time = torch.zeros((n, 2), **f64)
+        self.feet_contact_time = torch.zeros((n, 2), **f64)
+        self.episode_sums: dict[str, torch.Tensor] = {}
         self.outcomes: list[tuple[str, int]] = []
 
     # ---------------------------------------------------------------------------------- public
@@ -190,9 +220,10 @@ class KuavoEnv:
         Returns:
             The first observations.
         """
-        ids = np.arange(self.num_envs)
+        ids = torch.arange(self.num_envs, device=self.sim_device)
         if not self.evaluation and not self._keep_rows:
-            self.row[:] = self.rng.integers(0, self.cfg.terrain.initial_max_row + 1, size=self.num_envs)
+            rows = self.rng.integers(0, self.cfg.terrain.initial_max_row + 1, size=self.num_envs)
+            self.row[:] = to_device(rows, self.sim_device)
         self._keep_rows = False
         self._reset_ids(ids)
         self._read_state()
@@ -212,12 +243,13 @@ class KuavoEnv:
             truncated: (N,) bool, ended by the time-out.
             info: `log` (dict of floats: `reward/<name>`, curriculum level, termination rates),
                 `expert_state_next` ((N, 64) s_{t+1} before any reset, for the discriminator),
-                `final_joint_pos`, `final_joint_torque`, `final_joint_acc` ((N, 26) float64 numpy
-                q in rad, tau in Nm, qddot in rad/s^2 at the end of this step before any reset: for a
-                robot whose episode ended here, the last state of that episode),
+                `final_joint_pos`, `final_joint_torque`, `final_joint_acc` ((N, 26) float64
+                tensors on `sim_device`: q in rad, tau in Nm, qddot in rad/s^2 at the end of this
+                step before any reset: for a robot whose episode ended here, the last state of
+                that episode),
                 `episode` (name -> (K,) sum of each weighted reward term over the episodes of the
-                K robots that ended here, when any did),
-                `outcome` ((N,) int `Outcome`, evaluation mode only).
+                K robots that ended here, when any did; tensors on `sim_device`),
+                `outcome` ((N,) int64 tensor of `Outcome` codes on `sim_device`, evaluation mode only).
 
         Raises:
             ValueError: Actions have the wrong shape or are not finite.
@@ -228,28 +260,28 @@ class KuavoEnv:
         self.episode_steps += 1
         self._read_state(advance=True)
         self._geometry()
-        traversal = self.grid.tiles.traversal[self.tile]
-        self.command_generator.update(traversal, _wrap(self.grid.tiles.heading[self.tile] - self.base_yaw))
+        traversal = self._tiles.traversal[self.tile]
+        self.command_generator.update(traversal, _wrap(self._tiles.heading[self.tile] - self.base_yaw))
 
-        s = self.step_state(terminated=np.zeros(self.num_envs, dtype=bool))
+        s = self.step_state(terminated=torch.zeros_like(self.non_foot_contact))
         flags = termination_flags(s, self.cfg.termination)
-        log: dict[str, float] = {f"termination/{k}": float(v.mean()) for k, v in flags.items()}
+        log: dict[str, float] = {f"termination/{k}": _mean(v) for k, v in flags.items()}
         info: dict = {"log": log}
         terminated, truncated, finished = self._episode_ends(flags, info)
         s.terminated = terminated
         reward = self._rewards(s, log)
-        velocity_error = np.linalg.norm(self.base_lin_vel[:, :2] - self.commands[:, :2], axis=1)
+        velocity_error = torch.linalg.vector_norm(self.base_lin_vel[:, :2] - self.commands[:, :2], dim=1)
         log.update(self.assist.record(velocity_error, terminated))
         self._apply_assist_gains()
         expert = self._expert_state()
         info["expert_state_next"] = self._tensor(expert)
-        info["final_joint_pos"] = self.q.copy()
-        info["final_joint_torque"] = self.tau.copy()
-        info["final_joint_acc"] = self.qdd.copy()
+        info["final_joint_pos"] = self.q.clone()
+        info["final_joint_torque"] = self.tau.clone()
+        info["final_joint_acc"] = self.qdd.clone()
 
-        done_ids = np.flatnonzero(finished)
-        if done_ids.size:
-            info["episode"] = {name: v[done_ids].copy() for name, v in self.episode_sums.items()}
+        done_ids = torch.nonzero(finished).flatten()
+        if done_ids.numel():
+            info["episode"] = {name: v[done_ids] for name, v in self.episode_sums.items()}
             for v in self.episode_sums.values():
                 v[done_ids] = 0.0
             if not self.evaluation and self.cfg.terrain.curriculum:
@@ -258,17 +290,11 @@ class KuavoEnv:
             self._read_state()
             self._geometry()
             expert[done_ids] = self._expert_state(done_ids)
-        log["curriculum/mean_row"] = float(self.row.mean())
+        log["curriculum/mean_row"] = _mean(self.row)
         obs = self._observations(expert)
-        return (
-            obs,
-            self._tensor(reward),
-            torch.from_numpy(terminated).to(self.device),
-            torch.from_numpy(truncated).to(self.device),
-            info,
-        )
+        return obs, self._tensor(reward), terminated.to(self.device), truncated.to(self.device), info
 
-    def place(self, ids: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray, q: np.ndarray) -> EnvObs:
+    def place(self, ids: ArrayLike, base_pos: ArrayLike, base_quat: ArrayLike, q: ArrayLike) -> EnvObs:
         """Put robots `ids` in a given pose at rest (tests, demonstrations, evaluation set-ups).
 
         Episode timers, commands and curriculum are kept; velocities and action history are zeroed.
@@ -279,17 +305,21 @@ class KuavoEnv:
             base_quat: (K, 4) base orientation (w, x, y, z).
             q: (K, 26) policy joint positions, rad (the head keeps its held pose).
 
+        Every argument may be a tensor (on any device) or an array.
+
         Returns:
             The observations of all robots after the change.
         """
-        ids = np.asarray(ids)
-        qpos = np.array(self.backend.qpos[ids])
+        dev = self.sim_device
+        ids = torch.as_tensor(ids, dtype=torch.int64, device=dev)
+        qpos = self.backend.qpos[ids].to(torch.float64)
         r = self.layout.qpos_root
-        qpos[:, r : r + 3] = base_pos
-        qpos[:, r + 3 : r + 7] = base_quat
-        qpos[:, self.layout.qpos_joints] = q
-        self.backend.set_state(ids, qpos, np.zeros((ids.size, self.model.nv)))
-        self.backend.forward(ids, self._hold_ctrl(self.q0, ids.size))
+        qpos[:, r : r + 3] = torch.as_tensor(base_pos, dtype=torch.float64, device=dev)
+        qpos[:, r + 3 : r + 7] = torch.as_tensor(base_quat, dtype=torch.float64, device=dev)
+        qpos[:, self._qpos_joints] = torch.as_tensor(q, dtype=torch.float64, device=dev)
+        k = ids.numel()
+        self.backend.set_state(ids, qpos, torch.zeros((k, self.model.nv), dtype=torch.float64, device=dev))
+        self.backend.forward(ids, self._hold_ctrl(self.q0, k))
         self._clear_actions(ids)
         self._read_state()
         self._geometry()
@@ -300,7 +330,7 @@ class KuavoEnv:
         curriculum rows, both random generators and the assistant's level (tensors, strings and
         floats only)."""
         return {
-            "row": torch.from_numpy(self.row.copy()),
+            "row": self.row.cpu().clone(),
             "rng": json.dumps(self.rng.bit_generator.state),
             "start_rng": json.dumps(self.start_rng.bit_generator.state),
             **self.assist.state_dict(),
@@ -313,12 +343,12 @@ class KuavoEnv:
             ValueError: The state is for another number of robots, or its assistant level lies
                 outside [0, `AssistConfig.level`].
         """
-        row = state["row"].numpy()
-        if row.shape != (self.num_envs,):
+        row = state["row"]
+        if tuple(row.shape) != (self.num_envs,):
             raise ValueError(
                 f"environment state holds {row.shape[0]} robots, this environment {self.num_envs}"
             )
-        self.row[:] = np.clip(row, 0, self.grid.num_rows - 1)
+        self.row[:] = torch.clamp(row.to(self.sim_device), 0, self.grid.num_rows - 1)
         self.rng.bit_generator.state = json.loads(state["rng"])
         self.start_rng.bit_generator.state = json.loads(state["start_rng"])
         self.assist.load_state_dict(state)
@@ -339,10 +369,12 @@ class KuavoEnv:
 
     def _take_actions(self, actions: torch.Tensor) -> None:
         """Checks the policy's actions and shifts the action history."""
-        a = actions.detach().to("cpu", torch.float64).numpy()
-        if a.shape != (self.num_envs, NUM_ACTIONS):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {NUM_ACTIONS}), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        a = actions.detach().to(self.sim_device, torch.float64)
+        if tuple(a.shape) != (self.num_envs, NUM_ACTIONS):
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, {NUM_ACTIONS}), got {tuple(a.shape)}"
+            )
+        if not bool(torch.isfinite(a).all()):
             raise ValueError("actions contain NaN or inf")
         self.last_last_actions[:] = self.last_actions
         self.last_actions[:] = self.actions
@@ -352,7 +384,7 @@ class KuavoEnv:
         """Targets from the actions (held for the action delay), pushes, `decimation` physics steps."""
         new_targets = self.q0 + self.action_scale * self.actions
         held = self._substep[None, :] < self.delay[:, None]
-        self._ctrl[:, :, :NUM_ACTIONS] = np.where(
+        self._ctrl[:, :, :NUM_ACTIONS] = torch.where(
             held[:, :, None], self.targets[:, None, :], new_targets[:, None]
         )
         self._ctrl[:, :, self._head_act] = self._head_target
@@ -361,45 +393,46 @@ class KuavoEnv:
         self.assist_force, self.assist_torque = self.assist.wrench(
             self.base_quat, self.base_ang_vel, self.base_lin_vel_world, self.commands, self.base_yaw
         )
-        self._xfrc[:] = 0.0
+        self._xfrc.zero_()
         self._xfrc[:, :, self.layout.base_body, :3] = (self.pushes.force + self.assist_force)[:, None]
         self._xfrc[:, :, self.layout.base_body, 3:] = (self.pushes.torque + self.assist_torque)[:, None]
         self.backend.step(self._ctrl, self._xfrc)
 
     def _episode_ends(
-        self, flags: dict[str, np.ndarray], info: dict
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self, flags: dict[str, torch.Tensor], info: dict
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Which episodes end this step: (terminated, truncated, finished), each (N,) bool. In
         evaluation mode the paper's protocol decides: its outcomes go to `info["outcome"]` and
         `outcomes`, and a trial that reached its goal is finished without being either."""
-        failed = np.logical_or.reduce(list(flags.values()))
+        failed = torch.stack(list(flags.values())).any(dim=0)
         if not self.evaluation:
             truncated = (self.episode_time >= self.cfg.termination.episode_length) & ~failed
             return failed, truncated, failed | truncated
-        reached = crossed_goal(self.grid.tiles, self.tile, self.base_pos[:, :2])
+        reached = crossed_goal(self._tiles, self.tile, self.base_pos[:, :2])
         outcome = evaluation_outcome(flags, reached, self.episode_time, self.cfg.evaluation.time_limit)
         info["outcome"] = outcome
-        done_ids = np.flatnonzero(outcome != Outcome.RUNNING)
-        kinds = self.grid.tiles.kinds[self.tile[done_ids]]
-        self.outcomes.extend(zip(kinds.tolist(), outcome[done_ids].tolist(), strict=True))
-        return failed, outcome == Outcome.TIMEOUT, outcome != Outcome.RUNNING
+        done = outcome != Outcome.RUNNING
+        done_ids = host(torch.nonzero(done).flatten())
+        kinds = self.grid.tiles.kinds[host(self.tile)[done_ids]]
+        self.outcomes.extend(zip(kinds.tolist(), host(outcome)[done_ids].tolist(), strict=True))
+        return failed, outcome == Outcome.TIMEOUT, done
 
-    def _rewards(self, s: StepState, log: dict[str, float]) -> np.ndarray:
+    def _rewards(self, s: StepState, log: dict[str, float]) -> torch.Tensor:
         """(N,) total reward of this step; each weighted term logged and summed per episode."""
         reward, terms = compute_rewards(s, self.cfg.rewards, self.dt)
         if self.style_reward is not None and self.cfg.rewards.style_weight != 0.0:
-            style = self.style_reward(self).detach().to("cpu", torch.float64).numpy()
+            style = self.style_reward(self).detach().to(self.sim_device, torch.float64)
             terms["style"] = self.cfg.rewards.style_weight * self.dt * style
             reward = reward + terms["style"]
         for name, value in terms.items():
-            log[f"reward/{name}"] = float(value.mean())
-            self.episode_sums.setdefault(name, np.zeros(self.num_envs))
+            log[f"reward/{name}"] = _mean(value)
+            self.episode_sums.setdefault(name, torch.zeros_like(value))
             self.episode_sums[name] += value
         return reward
 
-    def _hold_ctrl(self, targets: np.ndarray, count: int) -> np.ndarray:
+    def _hold_ctrl(self, targets: torch.Tensor, count: int) -> torch.Tensor:
         """(count, nu) controls holding policy joints at `targets` ((26,)) and the head at its pitch."""
-        ctrl = np.zeros((count, self.model.nu))
+        ctrl = torch.zeros((count, self.model.nu), dtype=torch.float64, device=self.sim_device)
         ctrl[:, :NUM_ACTIONS] = targets
         ctrl[:, self._head_act] = self._head_target
         return ctrl
@@ -416,7 +449,7 @@ class KuavoEnv:
         self.backend.refresh_variants()
         self._gain_level = self.assist.level
 
-    def _clear_actions(self, ids: np.ndarray) -> None:
+    def _clear_actions(self, ids: torch.Tensor) -> None:
         """Forgets the action history of robots ``ids``: targets back to q0, no velocity history.
 
         Args:
@@ -430,7 +463,8 @@ class KuavoEnv:
         self.qdd[ids] = 0.0
 
     def _read_state(self, advance: bool = False) -> None:
-        """Unpack the backend state into base, joint, foot and contact arrays.
+        """Unpack the backend state into base, joint, foot and contact tensors (float64 copies on
+        the backend's device) and the base frame (`tgmp.base_frame`, on the host).
 
         Args:
             advance: A policy step has just run: also update joint accelerations and air times.
@@ -440,59 +474,64 @@ class KuavoEnv:
         sens = self.backend.sensordata
         last = sens[:, -1]
         r = lay.qpos_root
-        self.base_pos = qpos[:, r : r + 3].copy()
-        self.base_quat = qpos[:, r + 3 : r + 7].copy()
+        self.base_pos = _float64(qpos[:, r : r + 3])
+        self.base_quat = _float64(qpos[:, r + 3 : r + 7])
         v = lay.qvel_root
+        # MuJoCo's free-joint angular velocity is already in the base frame (the gyro's).
+        self.base_ang_vel = _float64(qvel[:, v + 3 : v + 6])
+        self.base_lin_vel_world = _float64(qvel[:, v : v + 3])
         # The runtime's base-frame functions (tgmp-core): gravity and yaw from the normalised
-        # quaternion. MuJoCo's free-joint angular velocity is already in the base frame (the gyro's).
-        self.projected_gravity, self.base_yaw, self.base_lin_vel = tgmp.base_frame(
-            self.base_quat, np.ascontiguousarray(qvel[:, v : v + 3])
-        )
-        self.base_ang_vel = qvel[:, v + 3 : v + 6].copy()
-        self.base_lin_vel_world = qvel[:, v : v + 3].copy()
-        self.q = qpos[:, lay.qpos_joints].copy()
-        self.qd = qvel[:, lay.qvel_joints].copy()
+        # quaternion.
+        gravity, yaw, lin_vel = tgmp.base_frame(host(self.base_quat), host(self.base_lin_vel_world))
+        self.projected_gravity = to_device(gravity, self.sim_device)
+        self.base_yaw = to_device(yaw, self.sim_device)
+        self.base_lin_vel = to_device(lin_vel, self.sim_device)
+        self.q = _float64(qpos[:, self._qpos_joints])
+        self.qd = _float64(qvel[:, self._qvel_joints])
         if advance:
             self.qdd = (self.qd - self.last_qd) / self.dt
             self.last_qd[:] = self.qd
-        self.tau = last[:, lay.sensor_torque].copy()
+        self.tau = _float64(last[:, lay.sensor_torque])
         n = self.num_envs
-        self.foot_pos = last[:, lay.sensor_foot_pos].reshape(n, 2, 3).copy()
-        self.foot_quat = last[:, lay.sensor_foot_quat].reshape(n, 2, 4).copy()
-        self.sole_pos = last[:, lay.sensor_sole_pos].reshape(n, 2, 3).copy()
-        self.foot_vel = last[:, lay.sensor_sole_vel].reshape(n, 2, 3).copy()
-        contact = last[:, lay.sensor_foot_contact].reshape(n, 2, 4)
-        self.foot_force = contact[:, :, 1:].copy()
-        self.foot_contact = np.linalg.norm(self.foot_force, axis=2) > self.cfg.rewards.contact_threshold
-        feet_found = sens[:, :, lay.sensor_foot_contact].reshape(n, -1, 2, 4)[..., 0].sum(axis=2)
+        self.foot_pos = _float64(last[:, lay.sensor_foot_pos]).reshape(n, 2, 3)
+        self.foot_quat = _float64(last[:, lay.sensor_foot_quat]).reshape(n, 2, 4)
+        self.sole_pos = _float64(last[:, lay.sensor_sole_pos]).reshape(n, 2, 3)
+        self.foot_vel = _float64(last[:, lay.sensor_sole_vel]).reshape(n, 2, 3)
+        contact = _float64(last[:, lay.sensor_foot_contact]).reshape(n, 2, 4)
+        self.foot_force = contact[:, :, 1:].contiguous()
+        threshold = self.cfg.rewards.contact_threshold
+        self.foot_contact = torch.linalg.vector_norm(self.foot_force, dim=2) > threshold
+        feet_found = sens[:, :, lay.sensor_foot_contact].reshape(n, -1, 2, 4)[..., 0].sum(dim=2)
         robot_found = sens[:, :, lay.sensor_robot_contact][..., 0]
-        self.non_foot_contact = np.any(robot_found > feet_found, axis=1)
+        self.non_foot_contact = torch.any(robot_found > feet_found, dim=1)
         if advance:
             self.feet_air_time += self.dt
             touchdown = self.foot_contact & (self.feet_air_time > self.dt)
-            self.touchdown_air_time = np.where(touchdown, self.feet_air_time, 0.0)
+            self.touchdown_air_time = torch.where(touchdown, self.feet_air_time, 0.0)
             self.feet_air_time[self.foot_contact] = 0.0
             self.feet_contact_time += self.dt
             self.feet_contact_time[~self.foot_contact] = 0.0
 
     def _geometry(self) -> None:
-        """One tgmp batch call each: downward rays, height scan, foothold distances."""
-        n = self.num_envs
+        """One tgmp batch call each, on the host: downward rays, height scan, foothold distances."""
+        n, dev = self.num_envs, self.sim_device
         terrain = self.grid.terrain
-        points = np.concatenate([self.base_pos[:, None, :], self.sole_pos], axis=1).reshape(-1, 3)
-        ground = ground_below(terrain, points).reshape(n, 3)
+        points = torch.cat([self.base_pos[:, None, :], self.sole_pos], dim=1).reshape(-1, 3)
+        ground = to_device(ground_below(terrain, host(points)), dev).reshape(n, 3)
         self.base_height = self.base_pos[:, 2] - ground[:, 0]
         # Above a bottomless gap the downward ray misses (height +inf: not a fall by itself); a base
         # below every terrain surface has fallen off or into a gap.
         self.base_height[self.base_pos[:, 2] < self._terrain_floor] = -np.inf
         self.feet_height = self.sole_pos[:, :, 2] - ground[:, 1:]
-        self.height_scan = self.scanner.scan(terrain, self.base_pos, self.base_yaw)
+        scan = self.scanner.scan(terrain, host(self.base_pos), host(self.base_yaw))
+        self.height_scan = to_device(scan, dev)
         d_toe, d_sole = tgmp.foothold_distances(
-            terrain, self.foot_pos.reshape(-1, 3), self.foot_quat.reshape(-1, 4)
+            terrain, host(self.foot_pos.reshape(-1, 3)), host(self.foot_quat.reshape(-1, 4))
         )
-        self.d_toe, self.d_sole = d_toe.reshape(n, 2), d_sole.reshape(n, 2)
+        self.d_toe = to_device(d_toe, dev).reshape(n, 2)
+        self.d_sole = to_device(d_sole, dev).reshape(n, 2)
 
-    def step_state(self, terminated: np.ndarray) -> StepState:
+    def step_state(self, terminated: torch.Tensor) -> StepState:
         """The state the reward and termination terms read (after `_read_state` and `_geometry`)."""
         return StepState(
             base_lin_vel=self.base_lin_vel,
@@ -503,7 +542,7 @@ class KuavoEnv:
             qd=self.qd,
             qdd=self.qdd,
             tau=self.tau,
-            joint_limits=self.layout.joint_limits,
+            joint_limits=self.joint_limits,
             action=self.actions,
             last_action=self.last_actions,
             last_last_action=self.last_last_actions,
@@ -525,40 +564,47 @@ class KuavoEnv:
 
     # ---------------------------------------------------------------------------------- resets
 
-    def _reset_ids(self, ids: np.ndarray) -> None:
-        cfg, k = self.cfg, ids.size
+    def _reset_ids(self, ids: torch.Tensor) -> None:
+        cfg, k, dev = self.cfg, ids.numel(), self.sim_device
         self.tile[ids] = self.grid.tile_id(self.row[ids], self.col[ids])
-        tiles = self.grid.tiles
-        start = tiles.start[self.tile[ids]]
-        heading = tiles.heading[self.tile[ids]]
-        q = np.tile(self.q0, (k, 1))
+        tile = self.tile[ids]
         if self.evaluation:
-            start, heading, q = jittered_starts(
-                cfg.evaluation, start, heading, self.q0, self.layout.joint_limits, self.start_rng
+            tiles, at = self.grid.tiles, host(tile)
+            start, heading, q = (
+                to_device(x, dev)
+                for x in jittered_starts(
+                    cfg.evaluation,
+                    tiles.start[at],
+                    tiles.heading[at],
+                    host(self.q0),
+                    self.layout.joint_limits,
+                    self.start_rng,
+                )
             )
-        qpos = np.zeros((k, self.model.nq))
-        qpos[:] = self.model.qpos0
+        else:
+            start, heading, q = self._tiles.start[tile], self._tiles.heading[tile], self.q0
+        qpos = self._qpos0.repeat(k, 1)
         r = self.layout.qpos_root
         qpos[:, r : r + 3] = start
         qpos[:, r + 2] += cfg.robot.base_height + cfg.robot.spawn_clearance
-        qpos[:, r + 3] = np.cos(heading / 2.0)
-        qpos[:, r + 6] = np.sin(heading / 2.0)
-        qpos[:, self.layout.qpos_joints] = q
+        qpos[:, r + 3] = torch.cos(heading / 2.0)
+        qpos[:, r + 6] = torch.sin(heading / 2.0)
+        qpos[:, self._qpos_joints] = q
         qpos[:, self._head_qpos] = self._head_target
-        qvel = np.zeros((k, self.model.nv))
+        qvel = torch.zeros((k, self.model.nv), dtype=torch.float64, device=dev)
         moving, frames = self._reference_starts(qpos, qvel, heading)
         self.backend.set_state(ids, qpos, qvel)
         self.spawn_xy[ids] = start[:, :2]
-        variants = self.rng.integers(0, len(self.variants.models), size=k)
+        variants = to_device(self.rng.integers(0, len(self.variants.models), size=k), dev)
         self.variant[ids] = variants
         self.backend.set_variants(ids, variants)
         self.backend.forward(ids, self._hold_ctrl(self.q0, k))
-        if moving.size:
+        if moving.numel():
             self._lower_onto_ground(ids[moving], qpos[moving], qvel[moving])
         dr = cfg.domain_rand
         if dr.enabled:
             lo, hi = dr.action_delay_steps
-            self.delay[ids] = self.rng.integers(lo, hi + 1, size=k)
+            self.delay[ids] = to_device(self.rng.integers(lo, hi + 1, size=k), dev)
         self.pushes.reset(ids)
         self._clear_actions(ids)
         self.feet_air_time[ids] = 0.0
@@ -566,116 +612,125 @@ class KuavoEnv:
         self.feet_contact_time[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
-        traversal = self.grid.tiles.traversal[self.tile[ids]]
+        traversal = self._tiles.traversal[self.tile[ids]]
         self.command_generator.resample(ids, traversal)
         if self.reference is not None and cfg.reference_init.match_command:
             flat = ~traversal[moving]
-            forward = self.reference.lin_vel[frames[flat], 0]
-            self.commands[ids[moving[flat]]] = 0.0
-            self.commands[ids[moving[flat]], 0] = np.clip(forward, *cfg.commands.lin_vel_x)
-        self.observation.restart(ids)
+            forward = to_device(self.reference.lin_vel[frames[host(flat)], 0], dev)
+            walking = ids[moving[flat]]
+            self.commands[walking] = 0.0
+            self.commands[walking, 0] = torch.clamp(forward, *cfg.commands.lin_vel_x)
+        self.observation.restart(host(ids))
 
     def _reference_starts(
-        self, qpos: np.ndarray, qvel: np.ndarray, heading: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, qpos: torch.Tensor, qvel: torch.Tensor, heading: torch.Tensor
+    ) -> tuple[torch.Tensor, np.ndarray]:
         """Overwrites a `ReferenceInitConfig.fraction` share of reset states (K rows of ``qpos``,
         ``qvel``, facing ``heading``) with random motion frames, in place; returns their row indices
-        and frame indices. The base height is set afterwards, by `_lower_onto_ground`."""
+        (a tensor) and frame indices (host). The frames are drawn and turned on the host (the
+        motions live there). The base height is set afterwards, by `_lower_onto_ground`."""
+        dev = self.sim_device
         if self.reference is None:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        rows = np.flatnonzero(self.rng.random(heading.size) < self.cfg.reference_init.fraction)
+            return torch.zeros(0, dtype=torch.int64, device=dev), np.zeros(0, dtype=np.int64)
+        rows = np.flatnonzero(self.rng.random(heading.shape[0]) < self.cfg.reference_init.fraction)
         frames = self.rng.integers(0, self.reference.num_frames, size=rows.size)
-        quat, lin_vel, ang_vel = self.reference.place(frames, heading[rows])
-        lay = self.layout
-        qpos[rows, lay.qpos_root + 3 : lay.qpos_root + 7] = quat
-        qpos[rows[:, None], lay.qpos_joints] = self.reference.q[frames]
-        qvel[rows, lay.qvel_root : lay.qvel_root + 3] = lin_vel
-        qvel[rows, lay.qvel_root + 3 : lay.qvel_root + 6] = ang_vel
-        qvel[rows[:, None], lay.qvel_joints] = self.reference.qd[frames]
-        return rows, frames
+        quat, lin_vel, ang_vel = self.reference.place(frames, host(heading)[rows])
+        lay, at = self.layout, to_device(rows, dev)
+        qpos[at, lay.qpos_root + 3 : lay.qpos_root + 7] = to_device(quat, dev)
+        qpos[at[:, None], self._qpos_joints] = to_device(self.reference.q[frames], dev)
+        qvel[at, lay.qvel_root : lay.qvel_root + 3] = to_device(lin_vel, dev)
+        qvel[at, lay.qvel_root + 3 : lay.qvel_root + 6] = to_device(ang_vel, dev)
+        qvel[at[:, None], self._qvel_joints] = to_device(self.reference.qd[frames], dev)
+        return at, frames
 
-    def _lower_onto_ground(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    def _lower_onto_ground(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """Moves robots ``ids`` (already forwarded at ``qpos``, ``qvel``) up or down so the lowest
-        sole sample point of their feet is `RobotConfig.spawn_clearance` above the ground."""
+        sole sample point of their feet is `RobotConfig.spawn_clearance` above the ground (the
+        sole points and the rays on the host)."""
         last = self.backend.sensordata[ids, -1]
-        lay, k = self.layout, ids.size
+        lay, k, dev = self.layout, ids.numel(), self.sim_device
         points = self._foot.sole_points_world(
-            np.ascontiguousarray(last[:, lay.sensor_foot_pos].reshape(-1, 3)),
-            np.ascontiguousarray(last[:, lay.sensor_foot_quat].reshape(-1, 4)),
+            host(_float64(last[:, lay.sensor_foot_pos]).reshape(-1, 3)),
+            host(_float64(last[:, lay.sensor_foot_quat]).reshape(-1, 4)),
         ).reshape(k, -1, 3)
-        ground = ground_below(self.grid.terrain, points.reshape(-1, 3)).reshape(k, -1)
+        ground = to_device(ground_below(self.grid.terrain, points.reshape(-1, 3)).reshape(k, -1), dev)
         # Points over a gap see no ground (+inf gap); start platforms always have ground under a foot.
-        gap = np.min(points[:, :, 2] - ground, axis=1)
-        gap = np.where(np.isfinite(gap), gap, self.cfg.robot.spawn_clearance)
-        qpos[:, lay.qpos_root + 2] += self.cfg.robot.spawn_clearance - gap
+        gap = torch.amin(to_device(points[:, :, 2], dev) - ground, dim=1)
+        clearance = self.cfg.robot.spawn_clearance
+        gap = torch.where(torch.isfinite(gap), gap, clearance)
+        qpos[:, lay.qpos_root + 2] += clearance - gap
         self.backend.set_state(ids, qpos, qvel)
         self.backend.forward(ids, self._hold_ctrl(self.q0, k))
 
-    def _update_curriculum(self, ids: np.ndarray) -> None:
+    def _update_curriculum(self, ids: torch.Tensor) -> None:
         self.row[ids] = next_rows(
             self.cfg.terrain,
-            self.grid.tiles,
+            self._tiles,
             self.grid.num_rows,
             self.row[ids],
             self.tile[ids],
             self.base_pos[ids, :2] - self.spawn_xy[ids],
-            np.abs(self.commands[ids, 0]) * self.episode_time[ids],
+            torch.abs(self.commands[ids, 0]) * self.episode_time[ids],
             self.rng,
         )
 
     # ---------------------------------------------------------------------------- observations
 
-    def _noise(self, scale: float, shape: tuple[int, ...]) -> np.ndarray | float:
+    def _noise(self, scale: float, shape: tuple[int, ...]) -> torch.Tensor | float:
+        """Uniform observation noise in [-scale, scale) drawn on the host, on the device (0 when
+        domain randomisation or this noise is off)."""
         if not self.cfg.domain_rand.enabled or scale == 0.0:
             return 0.0
-        return self.rng.uniform(-scale, scale, size=shape)
+        return to_device(self.rng.uniform(-scale, scale, size=shape), self.sim_device)
 
-    def _expert_state(self, ids: np.ndarray | None = None) -> np.ndarray:
-        """(N, 64) s_t = [q, qdot, p_ee root frame] (`tgmp.ExpertStateBuilder`), or (K, 64) of
-        robots ``ids`` only."""
+    def _expert_state(self, ids: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, 64) s_t = [q, qdot, p_ee root frame] (`tgmp.ExpertStateBuilder`, on the host), or
+        (K, 64) of robots ``ids`` only."""
         q, qd = (self.q, self.qd) if ids is None else (self.q[ids], self.qd[ids])
-        return self.expert_builder.build(np.ascontiguousarray(q), np.ascontiguousarray(qd))
+        return to_device(self.expert_builder.build(host(q), host(qd)), self.sim_device)
 
-    def _privileged(self) -> np.ndarray:
+    def _privileged(self) -> torch.Tensor:
         v = self.variant
-        delay_s = self.delay * self.cfg.sim.timestep
-        return np.concatenate(
+        delay_s = self.delay.to(torch.float64) * self.cfg.sim.timestep
+        return torch.cat(
             [
                 self.base_lin_vel,
                 self.tau,
                 self.qdd,
                 self.foot_vel.reshape(self.num_envs, 6),
                 self.foot_force.reshape(self.num_envs, 6),
-                self.variants.added_mass[v, None],
-                self.variants.friction[v, None],
-                self.variants.com_offset[v],
+                self._added_mass[v, None],
+                self._friction[v, None],
+                self._com_offset[v],
                 delay_s[:, None],
                 self.pushes.force + self.assist_force,
                 self.pushes.torque + self.assist_torque,
                 self.feet_height,
                 self.feet_air_time,
             ],
-            axis=1,
+            dim=1,
         )
 
-    def _observations(self, expert: np.ndarray | None = None) -> EnvObs:
-        """This step's observations: the (noisy) actor frame and scan through the observation path,
-        the critic's privileged extras beside them; ``expert`` is this state's (N, 64) expert
-        state when the caller has it already (computed here otherwise)."""
-        dr, n = self.cfg.domain_rand, self.num_envs
+    def _observations(self, expert: torch.Tensor | None = None) -> EnvObs:
+        """This step's observations: the (noisy) actor frame and scan through the observation path
+        (the builder on the host), the critic's privileged extras beside them; ``expert`` is this
+        state's (N, 64) expert state when the caller has it already (computed here otherwise)."""
+        dr, n, dev = self.cfg.domain_rand, self.num_envs, self.sim_device
         frame = ActorFrame(
-            base_ang_vel=self.base_ang_vel + self._noise(dr.noise_ang_vel, (n, 3)),
-            projected_gravity=self.projected_gravity + self._noise(dr.noise_gravity, (n, 3)),
-            q=self.q + self._noise(dr.noise_q, (n, NUM_ACTIONS)),
-            qdot=self.qd + self._noise(dr.noise_qdot, (n, NUM_ACTIONS)),
-            last_action=self.actions,
+            base_ang_vel=host(self.base_ang_vel + self._noise(dr.noise_ang_vel, (n, 3))),
+            projected_gravity=host(self.projected_gravity + self._noise(dr.noise_gravity, (n, 3))),
+            q=host(self.q + self._noise(dr.noise_q, (n, NUM_ACTIONS))),
+            qdot=host(self.qd + self._noise(dr.noise_qdot, (n, NUM_ACTIONS))),
+            last_action=host(self.actions),
         )
         raw = self.height_scan.reshape(n, -1)
         proprio, scan = self.observation.observe(
-            frame, self.commands, raw + self._noise(dr.noise_height, raw.shape)
+            frame, host(self.commands), host(raw + self._noise(dr.noise_height, tuple(raw.shape)))
         )
-        self.gait_phase = self.observation.gait_phase()
-        critic = np.concatenate([proprio, scan, scale_privileged(self._privileged())], axis=1)
+        phase = self.observation.gait_phase()
+        self.gait_phase = None if phase is None else to_device(phase, dev)
+        proprio, scan = to_device(proprio, dev), to_device(scan, dev)
+        critic = torch.cat([proprio, scan, scale_privileged(self._privileged())], dim=1)
         return EnvObs(
             actor=self._tensor(proprio[:, :HISTORY_DIM]),
             command=self._tensor(proprio[:, HISTORY_DIM : HISTORY_DIM + tgmp.COMMAND_DIM]),
@@ -685,11 +740,22 @@ class KuavoEnv:
             expert_state=self._tensor(self._expert_state() if expert is None else expert),
         )
 
-    def _tensor(self, x: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32)).to(self.device)
+    def _tensor(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` as the learner takes it: float32 on the environment's `device`."""
+        return x.to(self.device, torch.float32).contiguous()
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
+def _float64(x: torch.Tensor) -> torch.Tensor:
+    """A float64 copy of a view of the backend's state (which the next step overwrites)."""
+    return x.to(torch.float64, copy=True)
+
+
+def _mean(x: torch.Tensor) -> float:
+    """The mean of a float, int or bool tensor, as a float for the log."""
+    return float(x.to(torch.float64).mean())
+
+
+def _wrap(angle: torch.Tensor) -> torch.Tensor:
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 

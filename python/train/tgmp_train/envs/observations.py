@@ -59,7 +59,8 @@ class EnvObs:
 
 @dataclass
 class ActorFrame:
-    """One tick's actor frame of N robots (float64, SI units, unscaled).
+    """One tick's actor frame of N robots (host float64 numpy, SI units, unscaled: the builder's
+    inputs).
 
     Attributes:
         base_ang_vel: (N, 3) base angular velocity, base frame, rad/s (the gyro).
@@ -132,7 +133,9 @@ class ObservationPath:
         return proprio, scan
 
 
-def scale_privileged(extras: np.ndarray) -> np.ndarray:
+def scale_privileged(extras: torch.Tensor) -> torch.Tensor:
     """The critic's privileged extras (N, PRIVILEGED_DIM) in SI units scaled by the term table and
-    clipped to +-`tgmp.PRIVILEGED_CLIP` (a bound no physical value reaches once scaled)."""
-    return np.clip(extras * PRIVILEGED_SCALE, -tgmp.PRIVILEGED_CLIP, tgmp.PRIVILEGED_CLIP)
+    clipped to +-`tgmp.PRIVILEGED_CLIP` (a bound no physical value reaches once scaled); torch, on
+    the extras' device."""
+    scale = torch.from_numpy(PRIVILEGED_SCALE).to(extras.device)
+    return torch.clamp(extras * scale, -tgmp.PRIVILEGED_CLIP, tgmp.PRIVILEGED_CLIP)

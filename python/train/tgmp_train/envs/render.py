@@ -100,6 +100,7 @@ def render_rollout(
     camera.distance, camera.azimuth, camera.elevation = 3.5, 135.0, -20.0
     obs = env.reset()
     if command is not None:
+        command = torch.as_tensor(command, dtype=torch.float64, device=env.sim_device)
         env.commands[:] = command
         obs = env.place(np.arange(env.num_envs), env.base_pos, env.base_quat, env.q)
     frames = []
@@ -112,8 +113,8 @@ def render_rollout(
             obs, *_ = env.step(actions)
             if command is not None:
                 env.commands[:] = command
-            data.qpos[:] = env.backend.qpos[0]
-            data.qvel[:] = env.backend.qvel[0]
+            data.qpos[:] = env.backend.qpos[0].cpu().numpy()
+            data.qvel[:] = env.backend.qvel[0].cpu().numpy()
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera)
             frames.append(renderer.render().copy())

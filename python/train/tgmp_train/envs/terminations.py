@@ -4,14 +4,15 @@ Training episodes end on a non-foot contact with the terrain, a joint past its p
 excessive joint acceleration, a fall (base too low or too tilted), or the time-out (a truncation).
 In evaluation a trial succeeds when the robot's base crosses the tile's goal line (from the
 generator's `TileInfo`) within the time limit, and fails on the first of the failure causes above
-or on time-out (the paper's appendix "Success Rate Configurations").
+or on time-out (the paper's appendix "Success Rate Configurations"). Everything here is torch on
+the environment's device.
 """
 
 from __future__ import annotations
 
 from enum import IntEnum
 
-import numpy as np
+import torch
 
 from tgmp_train.envs.config import TerminationConfig
 from tgmp_train.envs.rewards import StepState
@@ -29,7 +30,9 @@ class Outcome(IntEnum):
     TIMEOUT = 6
 
 
-def fallen(base_height: np.ndarray, projected_gravity: np.ndarray, cfg: TerminationConfig) -> np.ndarray:
+def fallen(
+    base_height: torch.Tensor, projected_gravity: torch.Tensor, cfg: TerminationConfig
+) -> torch.Tensor:
     """The fall rule: the base closer than ``min_base_height`` to the terrain below it, or tilted
     past ``max_tilt``.
 
@@ -41,12 +44,12 @@ def fallen(base_height: np.ndarray, projected_gravity: np.ndarray, cfg: Terminat
     Returns:
         (N,) bool.
     """
-    tilt = np.arccos(np.clip(-projected_gravity[:, 2], -1.0, 1.0))
+    tilt = torch.arccos(torch.clamp(-projected_gravity[:, 2], -1.0, 1.0))
     return (base_height < cfg.min_base_height) | (tilt > cfg.max_tilt)
 
 
-def termination_flags(s: StepState, cfg: TerminationConfig) -> dict[str, np.ndarray]:
-    """Each termination cause as an (N,) bool array, keyed by name.
+def termination_flags(s: StepState, cfg: TerminationConfig) -> dict[str, torch.Tensor]:
+    """Each termination cause as an (N,) bool tensor, keyed by name.
 
     Args:
         s: State after the step (`non_foot_contact`, `q`, `qdd`, `base_height`, `projected_gravity`).
@@ -59,8 +62,8 @@ def termination_flags(s: StepState, cfg: TerminationConfig) -> dict[str, np.ndar
     upper = s.joint_limits[:, 1] + cfg.joint_limit_margin
     return {
         "non_foot_contact": s.non_foot_contact & cfg.non_foot_contact,
-        "joint_limit": np.any((s.q < lower) | (s.q > upper), axis=1),
-        "joint_acc": np.any(np.abs(s.qdd) > cfg.max_joint_acc, axis=1),
+        "joint_limit": torch.any((s.q < lower) | (s.q > upper), dim=1),
+        "joint_acc": torch.any(torch.abs(s.qdd) > cfg.max_joint_acc, dim=1),
         "fall": fallen(s.base_height, s.projected_gravity, cfg),
     }
 
@@ -74,8 +77,8 @@ _FAILURE_ORDER = (
 
 
 def evaluation_outcome(
-    flags: dict[str, np.ndarray], reached: np.ndarray, elapsed: np.ndarray, time_limit: float
-) -> np.ndarray:
+    flags: dict[str, torch.Tensor], reached: torch.Tensor, elapsed: torch.Tensor, time_limit: float
+) -> torch.Tensor:
     """Outcome of each trial after a step, per the paper's protocol.
 
     A failure in the same step as reaching the goal counts as a failure.
@@ -89,15 +92,15 @@ def evaluation_outcome(
     Returns:
         (N,) int `Outcome` values (`RUNNING` where the trial goes on).
     """
-    outcome = np.full(reached.shape, Outcome.RUNNING, dtype=np.int64)
-    done = np.zeros(reached.shape, dtype=bool)
+    outcome = torch.full(reached.shape, int(Outcome.RUNNING), dtype=torch.int64, device=reached.device)
+    done = torch.zeros_like(reached)
     for name, code in _FAILURE_ORDER:
         hit = flags[name] & ~done
-        outcome[hit] = code
+        outcome[hit] = int(code)
         done |= hit
     success = reached & ~done
-    outcome[success] = Outcome.SUCCESS
+    outcome[success] = int(Outcome.SUCCESS)
     done |= success
     timeout = (elapsed >= time_limit) & ~done
-    outcome[timeout] = Outcome.TIMEOUT
+    outcome[timeout] = int(Outcome.TIMEOUT)
     return outcome

@@ -9,10 +9,12 @@ geometry in Python: this module only chooses parameters and reads tile metadata.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import tgmp
+import torch
 
 from tgmp_train.envs.config import EvalConfig, TerrainConfig
 
@@ -30,15 +32,27 @@ class TileTable:
         size: (T, 2) tile extent along x and y, m.
         traversal: (T,) whether the tile is crossed forward towards its goal line at the traverse speed
             (every training kind but flat; every evaluation tile, flat included).
+
+    The table built from the terrain holds numpy arrays; `to` gives its numeric columns as torch
+    tensors on a device (the environment's per-step lookups).
     """
 
     kinds: np.ndarray
-    start: np.ndarray
-    heading: np.ndarray
-    goal: np.ndarray
-    goal_direction: np.ndarray
-    size: np.ndarray
-    traversal: np.ndarray
+    start: np.ndarray | torch.Tensor
+    heading: np.ndarray | torch.Tensor
+    goal: np.ndarray | torch.Tensor
+    goal_direction: np.ndarray | torch.Tensor
+    size: np.ndarray | torch.Tensor
+    traversal: np.ndarray | torch.Tensor
+
+    def to(self, device: torch.device) -> TileTable:
+        """The table with every column but `kinds` (names stay numpy) as a tensor on ``device``."""
+        columns = {
+            f.name: torch.as_tensor(getattr(self, f.name), device=device)
+            for f in dataclasses.fields(self)
+            if f.name != "kinds"
+        }
+        return TileTable(kinds=self.kinds, **columns)
 
 
 class TerrainGrid:

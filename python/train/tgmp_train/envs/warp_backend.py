@@ -13,9 +13,9 @@ with that variant's model. One `step` loads the open-loop control of each physic
 and body wrenches), calls `mjw.step` and stores the sensors, `decimation` times; on a CUDA device
 the whole sequence is captured once as a CUDA graph and replayed; torch (which writes states,
 controls and variant rows through zero-copy views) and warp share one CUDA stream, so their work
-is ordered. Positions, velocities and sensors
-are copied to host float64 arrays after each `step` (warp computes in float32), which is what the
-environment's numpy arithmetic reads today.
+is ordered. `qpos`, `qvel` and `sensordata` are those zero-copy torch views of the device arrays
+(float32, warp's precision): the environment's torch arithmetic reads them on the device (it
+promotes what it reads to float64, see `KuavoEnv`), and nothing is copied to the host in `step`.
 """
 
 from __future__ import annotations
@@ -114,15 +114,17 @@ class MujocoWarpBackend:
         self.models = models
         self.num_envs = num_envs
         self.decimation = decimation
-        self.device = wp.get_device(device)
-        self._torch_device = wp.device_to_torch(self.device)
+        self.warp_device = wp.get_device(device)
+        """The warp device the worlds run on."""
+        self.device = torch.device(wp.device_to_torch(self.warp_device))
+        """The torch device of the state views (`PhysicsBackend.device`)."""
         # One stream for torch's writes and warp's launches (a graph cannot be captured on the
         # legacy default stream that torch uses unless told otherwise).
-        self._torch_stream = torch.cuda.Stream(self._torch_device) if self.device.is_cuda else None
+        self._torch_stream = torch.cuda.Stream(self.device) if self.warp_device.is_cuda else None
         self._nq, self._nv, self._nu, self._nbody = base.nq, base.nv, base.nu, base.nbody
         data = mujoco.MjData(base)
         mujoco.mj_forward(base, data)
-        with wp.ScopedDevice(self.device):
+        with wp.ScopedDevice(self.warp_device):
             self.model = mjw.put_model(base, batch_sizes={name: num_envs for name in VARIANT_FIELDS})
             self.data = mjw.put_data(
                 base,
@@ -152,38 +154,28 @@ class MujocoWarpBackend:
         self._ctrl_seq_t = wp.to_torch(self._ctrl_seq)
         self._xfrc_seq_t = wp.to_torch(self._xfrc_seq).reshape(num_envs, decimation, base.nbody, 6)
         self._sensor_seq_t = wp.to_torch(self._sensor_seq)[:, :, : base.nsensordata]
-        # Host sides of the per-step copies, allocated once: on the CPU device the device views
-        # themselves, on CUDA pinned buffers.
-        self._host = {
-            name: view
-            if not self.device.is_cuda
-            else torch.empty(view.shape, dtype=view.dtype, pin_memory=True)
-            for name, view in (
-                ("ctrl", self._ctrl_seq_t),
-                ("xfrc", self._xfrc_seq_t),
-                ("qpos", self._view["qpos"]),
-                ("qvel", self._view["qvel"]),
-                ("sensors", self._sensor_seq_t),
-            )
-        }
         self._fields = {name: wp.to_torch(getattr(self.model, name)) for name in VARIANT_FIELDS}
         self._variant_rows: dict[str, torch.Tensor] = {}
-        self._variant_of = np.zeros(num_envs, dtype=np.int64)
-        wp.synchronize_device(self.device)
+        self._variant_of = torch.zeros(num_envs, dtype=torch.int64, device=self.device)
+        wp.synchronize_device(self.warp_device)
         self.refresh_variants()
 
-        self.qpos = np.tile(data.qpos, (num_envs, 1))
-        self.qvel = np.tile(data.qvel, (num_envs, 1))
-        self.sensordata = np.zeros((num_envs, decimation, base.nsensordata))
-        self.sensordata[:] = data.sensordata
+        self.qpos = self._view["qpos"]
+        """(N, nq) positions (a view of the device array)."""
+        self.qvel = self._view["qvel"]
+        """(N, nv) velocities (a view of the device array)."""
+        self.sensordata = self._sensor_seq_t
+        """(N, decimation, nsensordata) sensors of the last call (a view of the device array)."""
+        with self._on_device():
+            self.sensordata[:] = self._view["sensordata"][:, None]
         self._graph = None
-        self._use_graph = graph and self.device.is_cuda
-        wp.synchronize_device(self.device)
+        self._use_graph = graph and self.warp_device.is_cuda
+        wp.synchronize_device(self.warp_device)
 
     def _on_device(self) -> contextlib.ExitStack:
         """The device, and on CUDA the stream shared by torch and warp, for the calls inside."""
         stack = contextlib.ExitStack()
-        stack.enter_context(wp.ScopedDevice(self.device))
+        stack.enter_context(wp.ScopedDevice(self.warp_device))
         if self._torch_stream is not None:
             stack.enter_context(torch.cuda.stream(self._torch_stream))
             stack.enter_context(wp.ScopedStream(wp.stream_from_torch(self._torch_stream)))
@@ -200,78 +192,53 @@ class MujocoWarpBackend:
         with self._on_device():
             for name in VARIANT_FIELDS:
                 rows = np.stack([getattr(model, name) for model in self.models])
-                self._variant_rows[name] = torch.as_tensor(
-                    rows, dtype=torch.float32, device=self._torch_device
-                )
-            self._write_variant_rows(np.arange(self.num_envs))
+                self._variant_rows[name] = torch.as_tensor(rows, dtype=torch.float32, device=self.device)
+            self._write_variant_rows(torch.arange(self.num_envs, device=self.device))
 
-    def set_variants(self, ids: np.ndarray, variants: np.ndarray) -> None:
+    def set_variants(self, ids: torch.Tensor, variants: torch.Tensor) -> None:
         """Let worlds `ids` ((K,)) run with the fields of model variants `variants` ((K,))."""
-        ids = np.asarray(ids, dtype=np.int64)
-        variants = np.asarray(variants, dtype=np.int64)
-        if variants.size and not (0 <= variants.min() and variants.max() < len(self.models)):
+        ids, variants = self._tensor(ids, torch.int64), self._tensor(variants, torch.int64)
+        if variants.numel() and not (0 <= int(variants.min()) and int(variants.max()) < len(self.models)):
             raise ValueError(f"model variant ids must lie in [0, {len(self.models)}), got {variants}")
-        self._variant_of[ids] = variants
         with self._on_device():
+            self._variant_of[ids] = variants
             self._write_variant_rows(ids)
 
-    def _write_variant_rows(self, ids: np.ndarray) -> None:
-        index = torch.as_tensor(ids, device=self._torch_device)
-        which = torch.as_tensor(self._variant_of[ids], device=self._torch_device)
+    def _write_variant_rows(self, ids: torch.Tensor) -> None:
+        which = self._variant_of[ids]
         for name, field in self._fields.items():
-            field[index] = self._variant_rows[name][which].reshape(field[index].shape)
+            field[ids] = self._variant_rows[name][which].reshape(field[ids].shape)
 
-    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+    def set_state(self, ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """Overwrite the state of worlds `ids` with qpos (K, nq), qvel (K, nv); zero time,
         activations and the solver's warm start."""
-        self.qpos[ids] = qpos
-        self.qvel[ids] = qvel
+        ids, qpos, qvel = self._tensor(ids, torch.int64), self._tensor(qpos), self._tensor(qvel)
         with self._on_device():
-            index = torch.as_tensor(np.asarray(ids, dtype=np.int64), device=self._torch_device)
-            for name, host in (("qpos", self.qpos), ("qvel", self.qvel)):
-                self._view[name][index] = torch.as_tensor(
-                    host[ids], dtype=torch.float32, device=self._torch_device
-                )
+            self.qpos[ids] = qpos
+            self.qvel[ids] = qvel
             for name in ("time", "act", "qacc_warmstart"):
-                self._view[name][index] = 0.0
+                self._view[name][ids] = 0.0
 
-    def forward(self, ids: np.ndarray, ctrl: np.ndarray) -> None:
+    def forward(self, ids: torch.Tensor, ctrl: torch.Tensor) -> None:
         """Recompute the sensors of worlds `ids` at their state with controls `ctrl` ((K, nu)) and
         no wrenches (`mjw.forward` runs on every world; only the rows of `ids` are kept)."""
-        ids = np.asarray(ids, dtype=np.int64)
+        ids, ctrl = self._tensor(ids, torch.int64), self._tensor(ctrl)
         with self._on_device():
-            index = torch.as_tensor(ids, device=self._torch_device)
-            self._view["ctrl"][index] = torch.as_tensor(ctrl, dtype=torch.float32, device=self._torch_device)
-            self._view["xfrc_applied"][index] = 0.0
+            self._view["ctrl"][ids] = ctrl
+            self._view["xfrc_applied"][ids] = 0.0
             mjw.forward(self.model, self.data)
-            self.sensordata[ids, :] = self._view["sensordata"][index].cpu().numpy()[:, None]
+            self.sensordata[ids] = self._view["sensordata"][ids][:, None]
 
-    def step(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
-        """Advance every world by `decimation` physics steps (see `PhysicsBackend.step`) and copy
-        the new state and sensors to the host arrays (`advance`, then `download`).
-
-        Raises:
-            WarpBackendError: A world needed more contacts or constraint rows than allocated.
-        """
-        self.advance(ctrl, xfrc)
-        self.download()
-
-    def advance(self, ctrl: np.ndarray, xfrc: np.ndarray) -> None:
-        """The device half of `step`: uploads the controls and runs the physics steps, leaving
-        the host arrays as they were (benchmarks time the two halves apart).
+    def step(self, ctrl: torch.Tensor, xfrc: torch.Tensor) -> None:
+        """Advance every world by `decimation` physics steps (see `PhysicsBackend.step`); the
+        state views then hold the new state and the sensors of every physics step.
 
         Raises:
             WarpBackendError: A world needed more contacts or constraint rows than allocated.
         """
         with self._on_device():
-            for name, device_view, values in (
-                ("ctrl", self._ctrl_seq_t, ctrl),
-                ("xfrc", self._xfrc_seq_t, xfrc),
-            ):
-                host = self._host[name]
-                host.numpy()[...] = values.reshape(host.shape)
-                if host is not device_view:
-                    device_view.copy_(host, non_blocking=True)
+            self._ctrl_seq_t.copy_(self._tensor(ctrl).reshape(self._ctrl_seq_t.shape))
+            self._xfrc_seq_t.copy_(self._tensor(xfrc).reshape(self._xfrc_seq_t.shape))
             if not self._use_graph:
                 self._substeps()
             else:
@@ -282,18 +249,9 @@ class MujocoWarpBackend:
                 wp.capture_launch(self._graph)
             self._check_overflow()
 
-    def download(self) -> None:
-        """Copies positions, velocities and the sensors of every physics step to the host."""
-        with self._on_device():
-            for name, device_view, out in (
-                ("qpos", self._view["qpos"], self.qpos),
-                ("qvel", self._view["qvel"], self.qvel),
-                ("sensors", self._sensor_seq_t, self.sensordata),
-            ):
-                host = self._host[name]
-                if host is not device_view:
-                    host.copy_(device_view)
-                out[...] = host.numpy()
+    def _tensor(self, x: torch.Tensor | np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """``x`` (a tensor on any device, or an array) as a tensor of ``dtype`` on the device."""
+        return torch.as_tensor(x).to(self.device, dtype)
 
     def _substeps(self) -> None:
         n, d = self.num_envs, self.data

@@ -115,7 +115,7 @@ class KuavoEvaluationEnv:
         self.num_envs = int(env.num_envs)
         self.dt = float(env.dt)
         self.time_limit = float(env.cfg.evaluation.time_limit)
-        self.robot_terrains = np.asarray(env.grid.tiles.kinds)[np.asarray(env.tile)]
+        self.robot_terrains = np.asarray(env.grid.tiles.kinds)[env.tile.cpu().numpy()]
 
     def reset(self) -> EvalObservations:
         """Starts a trial on every robot."""
@@ -128,13 +128,13 @@ class KuavoEvaluationEnv:
     def step(self, actions: torch.Tensor) -> EvalStep:
         """One policy step of every robot."""
         obs, _, _, _, info = self.env.step(actions)
-        codes = np.asarray(info["outcome"], dtype=np.int64)
+        codes = info["outcome"].cpu().numpy()
         return EvalStep(
             obs,
             self._names[codes],
-            np.asarray(info["final_joint_pos"]),
-            np.asarray(info["final_joint_torque"]),
-            np.asarray(info["final_joint_acc"]),
+            info["final_joint_pos"].cpu().numpy(),
+            info["final_joint_torque"].cpu().numpy(),
+            info["final_joint_acc"].cpu().numpy(),
         )
 
 

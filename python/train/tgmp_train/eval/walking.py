@@ -163,10 +163,10 @@ def _start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every robot at rest at q0 on its spawn point, facing +x."""
     n = env.num_envs
     base = np.zeros((n, 3))
-    base[:, :2] = env.spawn_xy
-    base[:, 2] = env.base_pos[:, 2]
+    base[:, :2] = env.spawn_xy.cpu().numpy()
+    base[:, 2] = env.base_pos[:, 2].cpu().numpy()
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-    return base, quat, np.tile(env.q0, (n, 1))
+    return base, quat, np.tile(env.q0.cpu().numpy(), (n, 1))
 
 
 def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str, CommandResult]:
@@ -182,14 +182,14 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
     policy = policy or load_policy(cfg.policy)
     env = KuavoEnv(_env_config(cfg))
     group = np.repeat(np.arange(len(COMMANDS)), cfg.trials)
-    cmd = np.asarray(list(COMMANDS.values()), dtype=np.float64)[group]
+    cmd = torch.as_tensor(np.asarray(list(COMMANDS.values()), dtype=np.float64)[group], device=env.sim_device)
     env.commands[:] = cmd
     obs = env.place(np.arange(env.num_envs), *_start_poses(env))
     steps = int(round(cfg.duration / env.dt))
     settle = int(round(cfg.settle / env.dt))
     alive = np.ones(env.num_envs, dtype=bool)
     time_up = np.full(env.num_envs, cfg.duration)
-    start_xy = env.base_pos[:, :2].copy()
+    start_xy = env.base_pos[:, :2].cpu().numpy()
     drift = np.zeros(env.num_envs)
     sums = np.zeros((env.num_envs, 3))
     single = np.zeros(env.num_envs)
@@ -198,15 +198,17 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
         with torch.no_grad():
             actions = policy(obs.proprio, obs.height_scan)
         obs, _, terminated, _, _ = env.step(actions)
-        fell = alive & terminated.numpy()
+        fell = alive & terminated.cpu().numpy()
         time_up[fell] = (k + 1) * env.dt
         alive &= ~fell
         env.commands[:] = cmd
         if k * env.dt < cfg.stand_window:
-            drift = np.where(alive, np.linalg.norm(env.base_pos[:, :2] - start_xy, axis=1), drift)
+            base_xy = env.base_pos[:, :2].cpu().numpy()
+            drift = np.where(alive, np.linalg.norm(base_xy - start_xy, axis=1), drift)
         if k >= settle:
-            sums += np.stack([env.base_lin_vel[:, 0], env.base_lin_vel[:, 1], env.base_ang_vel[:, 2]], axis=1)
-            single += alive & (np.sum(env.foot_contact, axis=1) == 1)
+            lin, ang = env.base_lin_vel.cpu().numpy(), env.base_ang_vel.cpu().numpy()
+            sums += np.stack([lin[:, 0], lin[:, 1], ang[:, 2]], axis=1)
+            single += alive & (env.foot_contact.sum(dim=1) == 1).cpu().numpy()
             counted += alive
     env.close()
     mean = sums / max(steps - settle, 1)

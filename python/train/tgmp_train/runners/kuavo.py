@@ -105,7 +105,7 @@ class KuavoVecEnv:
             time_outs=truncated,
             next_expert_state=info["expert_state_next"],
             log=info["log"],
-            episode_sums=info.get("episode", {}),
+            episode_sums={name: sums.cpu().numpy() for name, sums in info.get("episode", {}).items()},
         )
 
     def policy_contract(self) -> dict:
