@@ -265,7 +265,7 @@ class KuavoEnv:
 
         s = self.step_state(terminated=torch.zeros_like(self.non_foot_contact))
         flags = termination_flags(s, self.cfg.termination)
-        log: dict[str, float] = {f"termination/{k}": _mean(v) for k, v in flags.items()}
+        log = _means({f"termination/{k}": v for k, v in flags.items()})
         info: dict = {"log": log}
         terminated, truncated, finished = self._episode_ends(flags, info)
         s.terminated = terminated
@@ -290,7 +290,7 @@ class KuavoEnv:
             self._read_state()
             self._geometry()
             expert[done_ids] = self._expert_state(done_ids)
-        log["curriculum/mean_row"] = _mean(self.row)
+        log.update(_means({"curriculum/mean_row": self.row}))
         obs = self._observations(expert)
         return obs, self._tensor(reward), terminated.to(self.device), truncated.to(self.device), info
 
@@ -393,7 +393,7 @@ class KuavoEnv:
         self.assist_force, self.assist_torque = self.assist.wrench(
             self.base_quat, self.base_ang_vel, self.base_lin_vel_world, self.commands, self.base_yaw
         )
-        self._xfrc.zero_()
+        # Only the base is ever pushed: the other bodies' rows stay zero from the allocation.
         self._xfrc[:, :, self.layout.base_body, :3] = (self.pushes.force + self.assist_force)[:, None]
         self._xfrc[:, :, self.layout.base_body, 3:] = (self.pushes.torque + self.assist_torque)[:, None]
         self.backend.step(self._ctrl, self._xfrc)
@@ -424,8 +424,8 @@ class KuavoEnv:
             style = self.style_reward(self).detach().to(self.sim_device, torch.float64)
             terms["style"] = self.cfg.rewards.style_weight * self.dt * style
             reward = reward + terms["style"]
+        log.update(_means({f"reward/{name}": value for name, value in terms.items()}))
         for name, value in terms.items():
-            log[f"reward/{name}"] = _mean(value)
             self.episode_sums.setdefault(name, torch.zeros_like(value))
             self.episode_sums[name] += value
         return reward
@@ -486,8 +486,9 @@ class KuavoEnv:
         self.projected_gravity = to_device(gravity, self.sim_device)
         self.base_yaw = to_device(yaw, self.sim_device)
         self.base_lin_vel = to_device(lin_vel, self.sim_device)
-        self.q = _float64(qpos[:, self._qpos_joints])
-        self.qd = _float64(qvel[:, self._qvel_joints])
+        # Gathering copies already: only a float32 state needs the cast.
+        self.q = qpos[:, self._qpos_joints].to(torch.float64)
+        self.qd = qvel[:, self._qvel_joints].to(torch.float64)
         if advance:
             self.qdd = (self.qd - self.last_qd) / self.dt
             self.last_qd[:] = self.qd
@@ -508,9 +509,9 @@ class KuavoEnv:
             self.feet_air_time += self.dt
             touchdown = self.foot_contact & (self.feet_air_time > self.dt)
             self.touchdown_air_time = torch.where(touchdown, self.feet_air_time, 0.0)
-            self.feet_air_time[self.foot_contact] = 0.0
+            self.feet_air_time.masked_fill_(self.foot_contact, 0.0)
             self.feet_contact_time += self.dt
-            self.feet_contact_time[~self.foot_contact] = 0.0
+            self.feet_contact_time.masked_fill_(~self.foot_contact, 0.0)
 
     def _geometry(self) -> None:
         """One tgmp batch call each, on the host: downward rays, height scan, foothold distances."""
@@ -750,9 +751,12 @@ def _float64(x: torch.Tensor) -> torch.Tensor:
     return x.to(torch.float64, copy=True)
 
 
-def _mean(x: torch.Tensor) -> float:
-    """The mean of a float, int or bool tensor, as a float for the log."""
-    return float(x.to(torch.float64).mean())
+def _means(values: dict[str, torch.Tensor]) -> dict[str, float]:
+    """The mean of each (N,) float, int or bool tensor, as floats for the log (one transfer)."""
+    if not values:
+        return {}
+    means = torch.stack([v.to(torch.float64) for v in values.values()]).mean(dim=1)
+    return dict(zip(values, means.tolist(), strict=True))
 
 
 def _wrap(angle: torch.Tensor) -> torch.Tensor:
