@@ -41,6 +41,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import tgmp
+import torch
 import tyro
 
 from tgmp_train.envs import terminations
@@ -273,7 +274,10 @@ class SimRobot:
         down = np.array([[0.0, 0.0, -1.0]])
         height = self.terrain.ray_cast(self.base_pos[None], down)
         projected_gravity = down @ self.rotation()
-        return bool(terminations.fallen(height, projected_gravity, self.termination)[0])
+        rule = terminations.fallen(
+            torch.from_numpy(height), torch.from_numpy(projected_gravity), self.termination
+        )
+        return bool(rule[0])
 
     def progress(self) -> float:
         """Base displacement from the start along the start heading, m."""

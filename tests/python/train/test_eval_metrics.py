@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 from scipy.interpolate import interp1d
 from scipy.spatial.distance import cdist, pdist
 from scipy.stats import binomtest
@@ -355,11 +356,11 @@ def test_protocol_from_the_environment_to_the_rate() -> None:
     final = np.full(n, "", dtype=object)
     for t in range(horizon):
         step = evaluation_outcome(
-            flags={k: v[t] for k, v in flags.items()},
-            reached=reached[t],
-            elapsed=np.full(n, (t + 1) * dt),
+            flags={k: torch.from_numpy(v[t]) for k, v in flags.items()},
+            reached=torch.from_numpy(reached[t]),
+            elapsed=torch.full((n,), (t + 1) * dt, dtype=torch.float64),
             time_limit=cfg.time_limit,
-        )
+        ).numpy()
         for i in np.flatnonzero((step != outcome_enum.RUNNING) & (final == "")):
             final[i] = outcome_enum(int(step[i])).name.lower()
     assert final.tolist() == ["success", "non_foot_contact", "joint_acc", "timeout", "joint_limit"]
