@@ -298,14 +298,13 @@ class KuavoEnv:
         """Put robots `ids` in a given pose at rest (tests, demonstrations, evaluation set-ups).
 
         Episode timers, commands and curriculum are kept; velocities and action history are zeroed.
+        Every argument may be a tensor (on any device) or an array.
 
         Args:
             ids: (K,) robot indices.
             base_pos: (K, 3) base position, world frame, m.
             base_quat: (K, 4) base orientation (w, x, y, z).
             q: (K, 26) policy joint positions, rad (the head keeps its held pose).
-
-        Every argument may be a tensor (on any device) or an array.
 
         Returns:
             The observations of all robots after the change.
@@ -463,43 +462,40 @@ class KuavoEnv:
         self.qdd[ids] = 0.0
 
     def _read_state(self, advance: bool = False) -> None:
-        """Unpack the backend state into base, joint, foot and contact tensors (float64 copies on
-        the backend's device) and the base frame (`tgmp.base_frame`, on the host).
+        """Unpack the backend state into base, joint, foot and contact tensors (views of float64
+        copies, made once per call, of the backend's positions, velocities and last sensors, on the
+        backend's device) and the base frame (`tgmp.base_frame`, on the host).
 
         Args:
             advance: A policy step has just run: also update joint accelerations and air times.
         """
-        lay = self.layout
-        qpos, qvel = self.backend.qpos, self.backend.qvel
+        lay, n = self.layout, self.num_envs
         sens = self.backend.sensordata
-        last = sens[:, -1]
+        qpos, qvel, last = (_float64(x) for x in (self.backend.qpos, self.backend.qvel, sens[:, -1]))
         r = lay.qpos_root
-        self.base_pos = _float64(qpos[:, r : r + 3])
-        self.base_quat = _float64(qpos[:, r + 3 : r + 7])
+        self.base_pos = qpos[:, r : r + 3]
+        self.base_quat = qpos[:, r + 3 : r + 7]
         v = lay.qvel_root
         # MuJoCo's free-joint angular velocity is already in the base frame (the gyro's).
-        self.base_ang_vel = _float64(qvel[:, v + 3 : v + 6])
-        self.base_lin_vel_world = _float64(qvel[:, v : v + 3])
+        self.base_ang_vel = qvel[:, v + 3 : v + 6]
+        self.base_lin_vel_world = qvel[:, v : v + 3]
         # The runtime's base-frame functions (tgmp-core): gravity and yaw from the normalised
         # quaternion.
         gravity, yaw, lin_vel = tgmp.base_frame(host(self.base_quat), host(self.base_lin_vel_world))
         self.projected_gravity = to_device(gravity, self.sim_device)
         self.base_yaw = to_device(yaw, self.sim_device)
         self.base_lin_vel = to_device(lin_vel, self.sim_device)
-        # Gathering copies already: only a float32 state needs the cast.
-        self.q = qpos[:, self._qpos_joints].to(torch.float64)
-        self.qd = qvel[:, self._qvel_joints].to(torch.float64)
+        self.q = qpos[:, self._qpos_joints]
+        self.qd = qvel[:, self._qvel_joints]
         if advance:
             self.qdd = (self.qd - self.last_qd) / self.dt
             self.last_qd[:] = self.qd
-        self.tau = _float64(last[:, lay.sensor_torque])
-        n = self.num_envs
-        self.foot_pos = _float64(last[:, lay.sensor_foot_pos]).reshape(n, 2, 3)
-        self.foot_quat = _float64(last[:, lay.sensor_foot_quat]).reshape(n, 2, 4)
-        self.sole_pos = _float64(last[:, lay.sensor_sole_pos]).reshape(n, 2, 3)
-        self.foot_vel = _float64(last[:, lay.sensor_sole_vel]).reshape(n, 2, 3)
-        contact = _float64(last[:, lay.sensor_foot_contact]).reshape(n, 2, 4)
-        self.foot_force = contact[:, :, 1:].contiguous()
+        self.tau = last[:, lay.sensor_torque]
+        self.foot_pos = last[:, lay.sensor_foot_pos].reshape(n, 2, 3)
+        self.foot_quat = last[:, lay.sensor_foot_quat].reshape(n, 2, 4)
+        self.sole_pos = last[:, lay.sensor_sole_pos].reshape(n, 2, 3)
+        self.foot_vel = last[:, lay.sensor_sole_vel].reshape(n, 2, 3)
+        self.foot_force = last[:, lay.sensor_foot_contact].reshape(n, 2, 4)[:, :, 1:]
         threshold = self.cfg.rewards.contact_threshold
         self.foot_contact = torch.linalg.vector_norm(self.foot_force, dim=2) > threshold
         feet_found = sens[:, :, lay.sensor_foot_contact].reshape(n, -1, 2, 4)[..., 0].sum(dim=2)
@@ -747,7 +743,7 @@ class KuavoEnv:
 
 
 def _float64(x: torch.Tensor) -> torch.Tensor:
-    """A float64 copy of a view of the backend's state (which the next step overwrites)."""
+    """A float64 copy of (a view of) the backend's state, which the next step overwrites."""
     return x.to(torch.float64, copy=True)
 
 
