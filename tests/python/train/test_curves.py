@@ -1,7 +1,9 @@
-"""Training curves: every run keeps its colour in every panel, also where an earlier run lacks a tag."""
+"""Training curves: every run keeps its colour in every panel, also where an earlier run lacks a tag;
+``per_weight`` puts arms that weight a reward term differently on one scale."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -32,3 +34,40 @@ def test_a_run_keeps_its_colour_where_an_earlier_run_lacks_the_tag(tmp_path: Pat
     cfg.output = tmp_path / "curves.png"
     plot(cfg)
     assert cfg.output.stat().st_size > 0
+
+
+def write_manifest(run: Path, weights: dict[str, float]) -> None:
+    (run / "manifest.json").write_text(json.dumps({"config": {"env": {"rewards": {"weights": weights}}}}))
+
+
+def test_per_weight_divides_each_term_by_its_runs_weight(tmp_path: Path) -> None:
+    a = write_run(tmp_path / "a", {"reward/ang_vel_tracking": 3.0, "reward/total": 1.0})
+    b = write_run(tmp_path / "b", {"reward/ang_vel_tracking": 6.0, "episode/reward_ang_vel_tracking": 12.0})
+    write_manifest(a, {"ang_vel_tracking": 3.0})
+    write_manifest(b, {"ang_vel_tracking": 6.0})
+    tags = ("reward/ang_vel_tracking", "episode/reward_ang_vel_tracking", "reward/total")
+    cfg = CurvesConfig(run_dirs=(a, b), labels=("A", "B"), tags=tags, smooth=1, per_weight=True)
+    fig, summary = figure(cfg)
+    assert summary["A: reward/ang_vel_tracking"] == pytest.approx((1.0, 4.0))  # (3..12) / 3
+    assert summary["B: reward/ang_vel_tracking"] == pytest.approx((1.0, 2.5))  # (6..15) / 6
+    assert summary["B: episode/reward_ang_vel_tracking"] == pytest.approx((2.0, 3.5))
+    assert summary["A: reward/total"] == pytest.approx((1.0, 10.0))  # not a term: as logged
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == [
+        "reward/ang_vel_tracking / weight",
+        "episode/reward_ang_vel_tracking / weight",
+        "reward/total",
+    ]
+
+
+def test_per_weight_refuses_a_run_without_weights_or_with_the_term_off(tmp_path: Path) -> None:
+    a = write_run(tmp_path / "a", {"reward/ang_vel_tracking": 3.0})
+    cfg = CurvesConfig(run_dirs=(a,), tags=("reward/ang_vel_tracking",), per_weight=True)
+    with pytest.raises(ValueError, match="no manifest.json"):
+        figure(cfg)
+    write_manifest(a, {"ang_vel_tracking": 0.0})
+    with pytest.raises(ValueError, match="weight 0"):
+        figure(cfg)
+    (a / "manifest.json").write_text("{not json")
+    with pytest.raises(ValueError, match="no readable"):
+        figure(cfg)

@@ -3,11 +3,14 @@
 ``python -m tgmp_train.runners.curves --run-dirs runs/a runs/b --labels A B --output curves.png``
 
 Several runs are drawn in the same panels against environment steps (the runner's TensorBoard step),
-so an A/B comparison reads at equal samples.
+so an A/B comparison reads at equal samples. With ``--per-weight`` each reward term is divided by its
+weight in that run's ``manifest.json``, so arms that weight a term differently compare on one scale.
 """
 
 from __future__ import annotations
 
+import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +45,57 @@ class CurvesConfig:
     """Scalars to plot, one panel each."""
     smooth: int = 5
     """Width of the moving average drawn over each curve (1 = none)."""
+    per_weight: bool = False
+    """Divide every reward term's scalar (``reward/<term>``, ``episode/reward_<term>``) by the term's
+    weight in the run's ``manifest.json`` (``config.env.rewards.weights``): the unweighted term
+    (times the policy step where the run scales by it), comparable across arms that weight it
+    differently. The panel titles say so."""
+
+
+#: A reward term's scalar: ``reward/<term>`` per step or ``episode/reward_<term>`` per episode.
+_TERM_TAG = re.compile(r"^(?:reward/|episode/reward_)(\w+)$")
+
+
+def term_weights(run_dir: Path) -> dict[str, float]:
+    """The reward weights of a run, from the ``manifest.json`` the runner writes beside its checkpoints.
+
+    Raises:
+        ValueError: The manifest is missing or has no reward weights.
+    """
+    manifest = run_dir / "manifest.json"
+    try:
+        weights = json.loads(manifest.read_text())["config"]["env"]["rewards"]["weights"]
+    except FileNotFoundError as err:
+        raise ValueError(f"{run_dir}: no manifest.json, so --per-weight has no weights to divide by") from err
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"{manifest}: no readable config.env.rewards.weights ({err!r})") from err
+    return {str(k): float(v) for k, v in weights.items()}
+
+
+def per_weight(run_dir: Path, scalars: dict[str, tuple[np.ndarray, np.ndarray]]) -> set[str]:
+    """Divides, in place, each reward term's scalar in `scalars` by the term's weight in the run.
+
+    ``reward/total`` and other tags that are not a weighted term are left as they are.
+
+    Returns:
+        The tags divided.
+
+    Raises:
+        ValueError: The run has no manifest, or a plotted term has weight 0 in it (nothing to
+            divide by: the term was off).
+    """
+    weights = term_weights(run_dir)
+    divided = set()
+    for tag, (steps, values) in scalars.items():
+        match = _TERM_TAG.match(tag)
+        if match is None or match.group(1) not in weights:
+            continue
+        weight = weights[match.group(1)]
+        if weight == 0.0:
+            raise ValueError(f"{run_dir}: {tag} has weight 0 in this run, so it cannot be divided by it")
+        scalars[tag] = (steps, values / weight)
+        divided.add(tag)
+    return divided
 
 
 def read_scalars(run_dir: Path, tags: tuple[str, ...]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -86,6 +140,10 @@ def figure(cfg: CurvesConfig) -> tuple[Any, dict[str, tuple[float, float]]]:
     if len(labels) != len(cfg.run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(cfg.run_dirs)} runs")
     runs = [read_scalars(d, cfg.tags) for d in cfg.run_dirs]
+    divided: set[str] = set()
+    if cfg.per_weight:
+        for run_dir, run in zip(cfg.run_dirs, runs, strict=True):
+            divided |= per_weight(run_dir, run)
     tags = [t for t in cfg.tags if any(t in run for run in runs)]
     cols = max(len(tags), 1)
     fig, axes = plt.subplots(1, cols, figsize=(4 * cols, 3.2), squeeze=False)
@@ -100,7 +158,7 @@ def figure(cfg: CurvesConfig) -> tuple[Any, dict[str, tuple[float, float]]]:
             ax.plot(steps[width - 1 :], smooth, label=label, color=f"C{k}")
             ax.plot(steps, values, alpha=0.25, color=f"C{k}")
             summary[f"{label}: {tag}"] = (float(smooth[0]), float(smooth[-1]))
-        ax.set_title(tag, fontsize=9)
+        ax.set_title(f"{tag} / weight" if tag in divided else tag, fontsize=9)
         ax.set_xlabel("env steps")
     if len(runs) > 1:
         handles = [Line2D([], [], color=f"C{k}", label=label) for k, label in enumerate(labels)]
