@@ -60,6 +60,17 @@ def test_the_assisted_recipe_is_its_base_plus_the_campaign_flags(tmp_path: Path)
     assert assisted != parse(["train-policy", "--recipe", "walk_flat", *log])
 
 
+def test_the_tracking_recipe_is_the_assisted_one_plus_s6_and_s7s_flags(tmp_path: Path) -> None:
+    """`walk_flat_track` equals `walk_flat_assist` with the flags the README gives S6 and S7."""
+    flags = (
+        "--env.assist.level-step 0.02 --env.assist.lower-error 1.0 --env.rewards.weights.ang-vel-tracking 6.0"
+    ).split()
+    log = ["--runner.log-dir", str(tmp_path)]
+    track = parse(["train-policy", "--recipe", "walk_flat_track", *log])
+    assert track == parse(["train-policy", "--recipe", "walk_flat_assist", *flags, *log])
+    assert track.env.rewards.weights.ang_vel_tracking == 6.0 and track.env.assist.lower_error == 1.0
+
+
 def test_a_recipe_whose_bases_loop_is_refused(tmp_path: Path) -> None:
     (tmp_path / "a.toml").write_text(f'base = "{tmp_path / "b.toml"}"\n')
     (tmp_path / "b.toml").write_text(f'base = "{tmp_path / "a.toml"}"\n[ppo]\nnum_mini_batches = 2\n')
