@@ -26,6 +26,7 @@ from tgmp_train.algorithms.constraints import (
 from tgmp_train.algorithms.ppo import PPOConfig
 from tgmp_train.modules.cvae import TGMPCVAE, CVAEConfig
 from tgmp_train.modules.discriminator import Discriminator
+from tgmp_train.runners import on_policy
 from tgmp_train.runners.experts import CVAEPrior
 from tgmp_train.runners.on_policy import (
     OnPolicyRunner,
@@ -125,8 +126,13 @@ def test_checkpoint_resume_restores_networks_and_iteration(tmp_path: Path) -> No
     assert resumed.iteration == 3 and (tmp_path / "b" / "run" / "model_3.pt").exists()
 
 
-def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(tmp_path: Path) -> None:
+def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(on_policy, "git_commit", lambda: "commit-at-start")
     runner = _runner(tmp_path, keep_checkpoints=2)
+    # The checkout moves on under the run: the manifest still names the code that trains.
+    monkeypatch.setattr(on_policy, "git_commit", lambda: "commit-of-the-checkout-later")
     runner.learn(6)
     run_dir = tmp_path / "run"
     assert sorted(p.name for p in run_dir.glob("model_*.pt")) == ["model_4.pt", "model_6.pt"]
@@ -134,6 +140,7 @@ def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(tm
     assert manifest["checkpoint"] == "model_6.pt" and manifest["iteration"] == 6
     assert manifest["env_steps"] == 6 * SMALL_PPO.num_steps_per_env * 8 == runner.env_steps
     assert manifest["wall_time_s"] > 0.0 and "perf/steps_per_second" in manifest["metrics"]
+    assert manifest["git_commit"] == "commit-at-start"
     resumed = _runner(tmp_path / "b", resume=run_dir, max_iterations=7)
     assert (resumed.iteration, resumed.env_steps) == (6, runner.env_steps)
     assert resumed.wall_time == pytest.approx(runner.wall_time)

@@ -389,6 +389,9 @@ class OnPolicyRunner:
         self.history: list[dict[str, float]] = []
         self.manifest_config: dict[str, Any] = {}
         """The run's whole configuration, written into ``manifest.json`` (set by the builder)."""
+        self.git_commit = git_commit()
+        """The commit of the code this process runs, read when it starts (the checkout may move on
+        under a long run: its manifest names the code that trained, not the checkout at save time)."""
         self._writer: SummaryWriter | None = None
         if runner.resume is not None:
             resume = runner.resume
@@ -605,7 +608,7 @@ class OnPolicyRunner:
             "iteration": self.iteration,
             "env_steps": self.env_steps,
             "wall_time_s": self.wall_time,
-            "git_commit": git_commit(),
+            "git_commit": self.git_commit,
             "num_envs": self.env.num_envs,
             "world_size": distributed.world_size(),
             "metrics": {k: v for k, v in last.items() if math.isfinite(v)},
