@@ -6,8 +6,8 @@
 #   2. prints the MuJoCo Warp backend's control steps/s beside mujoco.rollout at 1,024 / 4,096 /
 #      8,192 worlds on flat and on the training grid (benchmarks/bench_warp.py),
 #   3. measures the training loop's samples/s at the same sizes (3 iterations each),
-#   4. trains the walking campaign's line (recipe walk_flat_assist) on the warp backend for the rest
-#      of the time, starting from the committed milestone models/walk_flat_s6 (which its curriculum
+#   4. trains the walking campaign's line (recipe walk_flat_track) on the warp backend for the rest
+#      of the time, starting from the committed milestone models/walk_flat_s7 (which its curriculum
 #      has brought to assistance level 0: the policy on its own, on the deployed gains), with a
 #      checkpoint every 5 iterations, then plots its curves.
 # Everything goes to OUT (the first argument, else $OUT, else gpu_out): gpu_run.log,
@@ -56,7 +56,7 @@ speeds="{}"
 for n in "${sizes[@]}"; do
   (($(left) > 120)) || break
   dir="$out/train_speed/$n"
-  timeout "$(($(left) / 4))" "${cli[@]}" train-policy --recipe walk_flat_assist --env.num-envs "$n" --env.sim.backend warp \
+  timeout "$(($(left) / 4))" "${cli[@]}" train-policy --recipe walk_flat_track --env.num-envs "$n" --env.sim.backend warp \
     --env.sim.warp-device "$device" --runner.device "$torch_device" --runner.max-iterations 3 \
     --runner.no-tensorboard --runner.log-dir "$dir" || echo "N = $n stopped (time or error)"
   if [[ -f "$dir/manifest.json" ]]; then
@@ -72,9 +72,9 @@ seconds=$(($(left) - 45))
 if ((seconds > 60)); then
   # The milestone's environment state is for 512 robots: start the networks from it (init-from)
   # and the assistant at the milestone's level (0: off), rather than resuming its environment.
-  timeout --signal INT "$seconds" "${cli[@]}" train-policy --recipe walk_flat_assist --env.num-envs "$envs" \
+  timeout --signal INT "$seconds" "${cli[@]}" train-policy --recipe walk_flat_track --env.num-envs "$envs" \
     --env.sim.backend warp --env.sim.warp-device "$device" --runner.device "$torch_device" \
-    --env.assist.level 0.0 --runner.init-from models/walk_flat_s6 --runner.save-interval 5 \
+    --env.assist.level 0.0 --runner.init-from models/walk_flat_s7 --runner.save-interval 5 \
     --runner.log-dir "$out/run" || echo "training stopped at the time limit (checkpoints every 5 iterations)"
   "${cli[@]}" curves --run-dirs "$out/run" --output "$out/curves.png" \
     --tags episode/length reward/lin_vel_tracking reward/gait_contact assist/level perf/steps_per_second \

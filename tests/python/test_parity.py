@@ -66,8 +66,10 @@ def test_the_runtime_and_the_environment_compute_the_same_policy_inputs(recordin
     # The environment's q0, observation scales and scan pattern are the deployed contract's.
     q0 = np.asarray(EnvConfig().robot.q0, dtype=np.float64)
     assert q0.tolist() == contract["q0"]
-    path = ObservationPath(1, q0)
-    obs, built = contract["observation"], path.builder.config
+    obs = contract["observation"]
+    # The environment's gait clock (if the policy has one) runs with the contract's period.
+    path = ObservationPath(1, q0, gait_period_steps=obs.get("gait_period_steps", 0))
+    built = path.builder.config
     assert obs["history_len"] == tgmp.HISTORY_LEN
     scales = ["ang_vel_scale", "gravity_scale", "joint_pos_scale", "joint_vel_scale", "last_action_scale"]
     assert [t["scale"] for t in obs["frame"]] == [built[k] for k in scales]
