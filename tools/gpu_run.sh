@@ -7,7 +7,7 @@
 #      8,192 worlds on flat and on the training grid (benchmarks/bench_warp.py),
 #   3. measures the training loop's samples/s at the same sizes (3 iterations each),
 #   4. trains the walking campaign's line (recipe walk_flat_track) on the warp backend for the rest
-#      of the time, starting from the committed milestone models/walk_flat_s7 (which its curriculum
+#      of the time, starting from the committed milestone models/walk_flat_s7b (which its curriculum
 #      has brought to assistance level 0: the policy on its own, on the deployed gains), with a
 #      checkpoint every 5 iterations, then plots its curves.
 # Everything goes to OUT (the first argument, else $OUT, else gpu_out): gpu_run.log,
@@ -74,7 +74,7 @@ if ((seconds > 60)); then
   # and the assistant at the milestone's level (0: off), rather than resuming its environment.
   timeout --signal INT "$seconds" "${cli[@]}" train-policy --recipe walk_flat_track --env.num-envs "$envs" \
     --env.sim.backend warp --env.sim.warp-device "$device" --runner.device "$torch_device" \
-    --env.assist.level 0.0 --runner.init-from models/walk_flat_s7 --runner.save-interval 5 \
+    --env.assist.level 0.0 --runner.init-from models/walk_flat_s7b --runner.save-interval 5 \
     --runner.log-dir "$out/run" || echo "training stopped at the time limit (checkpoints every 5 iterations)"
   "${cli[@]}" curves --run-dirs "$out/run" --output "$out/curves.png" \
     --tags episode/length reward/lin_vel_tracking reward/gait_contact assist/level perf/steps_per_second \
