@@ -181,6 +181,29 @@ def test_terms_at_rest() -> None:
     assert value["orientation"] == pytest.approx(math.sin(1.2) ** 2)
 
 
+def test_the_foothold_terms_share_one_rust_call_per_state_and_thresholds(monkeypatch) -> None:
+    from tgmp_train.envs import rewards
+
+    calls = []
+    real = rewards.tgmp.foothold_reward
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs["d_toe_thr"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rewards.tgmp, "foothold_reward", counting)
+    s = constructed_state()
+    _, terms = compute_rewards(s, RewardConfig(weights=RewardTermWeights(), toe_threshold=0.05), dt=1.0)
+    assert len(calls) == 1
+    assert float(terms["foothold_toe"][0]) == pytest.approx(EXPECTED_ROBOT0["foothold_toe"])
+    # Other thresholds on the same state, and a changed copy of it, are computed afresh.
+    wide = REWARD_TERMS["foothold_toe"](s, dataclasses.replace(CFG, toe_threshold=0.1))
+    assert float(wide[0]) == pytest.approx(-((0.075 / 0.1) ** 3))
+    higher = dataclasses.replace(s, d_toe=torch.tensor([[0.05, 0.2], [np.inf, 0.05]], dtype=torch.float64))
+    assert float(REWARD_TERMS["foothold_toe"](higher, CFG)[0]) == 0.0
+    assert calls == [0.05, 0.1, 0.05]
+
+
 def test_single_stance_is_capped_and_needs_exactly_one_foot_down() -> None:
     s = constructed_state()
     long = dataclasses.replace(

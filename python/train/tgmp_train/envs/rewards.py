@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import tgmp
@@ -85,6 +85,11 @@ class StepState:
     feet_height: torch.Tensor
     q0: torch.Tensor
     gait_phase: torch.Tensor | None = None
+    _foothold: dict[tuple[float, float], tuple[torch.Tensor, torch.Tensor]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    """(r_toe, r_sole) per threshold pair, so the two foothold terms share one Rust call
+    (`dataclasses.replace` starts a copy with an empty cache)."""
 
     def gait_phase_or_raise(self) -> torch.Tensor:
         """The gait phase; ValueError naming the fix when the environment has no clock."""
@@ -169,17 +174,21 @@ def reward_termination(s: StepState, cfg: RewardConfig) -> torch.Tensor:
 
 
 def _foothold(s: StepState, cfg: RewardConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """(r_toe, r_sole), each (N,) summed over both feet, from `tgmp.foothold_reward` (on the host)."""
-    n = s.d_toe.shape[0]
-    r_toe, r_sole = tgmp.foothold_reward(
-        host(s.d_toe.reshape(-1)),
-        host(s.d_sole.reshape(-1)),
-        host(s.foot_contact.reshape(-1)),
-        d_toe_thr=cfg.toe_threshold,
-        d_sole_thr=cfg.sole_threshold,
-    )
-    per_foot = to_device(np.stack([r_toe, r_sole]), s.d_toe.device).reshape(2, n, -1)
-    return per_foot[0].sum(dim=1), per_foot[1].sum(dim=1)
+    """(r_toe, r_sole), each (N,) summed over both feet, from one `tgmp.foothold_reward` call (on
+    the host) per state and thresholds."""
+    key = (cfg.toe_threshold, cfg.sole_threshold)
+    if key not in s._foothold:
+        n = s.d_toe.shape[0]
+        r_toe, r_sole = tgmp.foothold_reward(
+            host(s.d_toe.reshape(-1)),
+            host(s.d_sole.reshape(-1)),
+            host(s.foot_contact.reshape(-1)),
+            d_toe_thr=cfg.toe_threshold,
+            d_sole_thr=cfg.sole_threshold,
+        )
+        per_foot = to_device(np.stack([r_toe, r_sole]), s.d_toe.device).reshape(2, n, -1)
+        s._foothold[key] = (per_foot[0].sum(dim=1), per_foot[1].sum(dim=1))
+    return s._foothold[key]
 
 
 def reward_foothold_toe(s: StepState, cfg: RewardConfig) -> torch.Tensor:
