@@ -43,6 +43,9 @@ def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     assert results["stand"].passed and results["stand"].drift < 0.1
     assert not results["forward"].passed and abs(results["forward"].lin_vel_x_error - 0.5) < 0.1
     assert not results["backward"].passed and abs(results["backward"].lin_vel_x_error - 0.3) < 0.1
+    # The signed mean: a standing robot does not move either way.
+    assert all(abs(r.lin_vel_x) < 0.1 for r in results.values())
+    assert results["forward"].lin_vel_x_error == pytest.approx(0.5 - results["forward"].lin_vel_x, abs=1e-12)
     assert not results["turn_left"].passed and abs(results["turn_left"].yaw_rate_error - 0.5) < 0.1
     assert all(r.single_support == 0.0 for r in results.values())
 
@@ -121,7 +124,7 @@ def test_a_manifest_from_another_version_is_refused_with_the_way_out(tmp_path: P
 def test_an_assisted_evaluation_records_its_level_and_gives_no_milestone_verdict(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    passing = CommandResult(1.0, 20.0, 0.0, 0.0, 0.0, 0.0, True, 0.6)
+    passing = CommandResult(1.0, 20.0, 0.0, 0.0, 0.0, 0.0, True, 0.6, 0.5)
     monkeypatch.setattr(walking, "evaluate", lambda cfg: dict.fromkeys(COMMANDS, passing))
     for level, verdict, line in ((0.0, True, "milestone: passed"), (0.5, False, "not judged")):
         output = tmp_path / f"eval_{level}.json"

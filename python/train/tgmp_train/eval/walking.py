@@ -87,7 +87,8 @@ class CommandResult:
     """One command's figures: the fraction of trials up for the whole duration, the mean time up
     (the duration for a trial that stayed up), velocities averaged over surviving trials, and the
     share of the policy steps after the settling time, while up, with exactly one foot on the
-    ground (0 for a robot that never steps; walking gaits spend most of their time there)."""
+    ground (0 for a robot that never steps; walking gaits spend most of their time there), and the
+    signed mean forward velocity (which way a tracking error lies: too slow, too fast, backwards)."""
 
     survival: float
     mean_time_up: float
@@ -97,6 +98,7 @@ class CommandResult:
     drift: float
     passed: bool
     single_support: float
+    lin_vel_x: float
 
 
 class RunManifestError(ValueError):
@@ -221,12 +223,13 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
         single_support = float(single[in_group].sum() / up_steps) if up_steps else float("nan")
         mean_up = float(time_up[group == g].mean())
         if ids.size:
+            x_mean = float(np.mean(mean[ids, 0]))
             x_err = float(np.mean(np.abs(mean[ids, 0] - command[0])))
             y_abs = float(np.mean(np.abs(mean[ids, 1])))
             yaw_err = float(np.mean(np.abs(mean[ids, 2] - command[2])))
             stand_drift = float(np.max(drift[ids]))
         else:
-            x_err = y_abs = yaw_err = stand_drift = float("nan")
+            x_mean = x_err = y_abs = yaw_err = stand_drift = float("nan")
         passed = survival >= cfg.min_survival
         if name == "stand":
             passed = passed and stand_drift <= cfg.max_stand_drift
@@ -235,7 +238,7 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
         else:
             passed = passed and x_err <= cfg.lin_vel_tolerance and y_abs <= cfg.lin_vel_tolerance
         results[name] = CommandResult(
-            survival, mean_up, x_err, y_abs, yaw_err, stand_drift, bool(passed), single_support
+            survival, mean_up, x_err, y_abs, yaw_err, stand_drift, bool(passed), single_support, x_mean
         )
     return results
 
@@ -246,7 +249,8 @@ def execute(cfg: WalkingEvalConfig) -> None:
     for name, r in results.items():
         print(
             f"{name:10s} up {r.survival:6.1%} (mean {r.mean_time_up:5.2f} s)  "
-            f"|vx-cmd| {r.lin_vel_x_error:.3f}  |vy| {r.lin_vel_y:.3f}  |wz-cmd| {r.yaw_rate_error:.3f}  "
+            f"vx {r.lin_vel_x:+.3f}  |vx-cmd| {r.lin_vel_x_error:.3f}  |vy| {r.lin_vel_y:.3f}  "
+            f"|wz-cmd| {r.yaw_rate_error:.3f}  "
             f"drift {r.drift:.3f} m  single support {r.single_support:.1%}  "
             f"{'pass' if r.passed else 'FAIL'}"
         )
