@@ -237,6 +237,25 @@ def test_gait_terms_follow_the_clock_schedule() -> None:
         REWARD_TERMS["gait_contact"](no_clock, CFG)
 
 
+def test_a_still_command_holds_both_feet_in_stance_for_the_gait_terms() -> None:
+    s = constructed_state()
+    held_cfg = dataclasses.replace(CFG, gait_still_stance=True)
+    names = ("gait_contact", "swing_height", "gait_joint_ref")
+    plain = {n: REWARD_TERMS[n](s, CFG) for n in names}
+    held = {n: REWARD_TERMS[n](s, held_cfg) for n in names}
+    # Robot 0 is commanded to move: the clock's schedule stands.
+    for n in names:
+        assert float(held[n][0]) == float(plain[n][0]), n
+    # Robot 1, zero command, phase 0.7 with both feet in the air: both should stand, none swings,
+    # and the reference is q0, which is its pose.
+    assert float(plain["gait_contact"][1]) == 0.5 and float(held["gait_contact"][1]) == 0.0
+    assert float(plain["swing_height"][1]) > 0.0 and float(held["swing_height"][1]) == 0.0
+    assert float(plain["gait_joint_ref"][1]) < 1.0 and float(held["gait_joint_ref"][1]) == 1.0
+    # A turn on the spot moves: the clock's schedule stands.
+    turn = dataclasses.replace(s, command=torch.tensor([[0.0, 0.0, 0.5]] * 2, dtype=torch.float64))
+    assert float(REWARD_TERMS["gait_contact"](turn, held_cfg)[1]) == 0.5
+
+
 def test_the_gait_reference_lifts_the_swing_sole_level() -> None:
     """Forward kinematics of the URDF (tgmp, checked against MuJoCo elsewhere): the reference's
     mid-swing flexion raises the sole towards the hip and keeps it level."""

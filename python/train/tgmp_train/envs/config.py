@@ -358,6 +358,11 @@ class RewardConfig:
     """Swing duration at which the feet-air-time term turns positive, s."""
     moving_command: float = 0.1
     """Commanded planar speed above which the robot is asked to step, m/s."""
+    gait_still_stance: bool = False
+    """Opt-in, not in the paper: on a command that asks for no motion (planar speed and |w_z| at
+    most `moving_command`, m/s and rad/s) the gait terms schedule both feet for stance: the
+    `gait_contact` term pays both feet down, `swing_height` asks for no swing and the
+    `gait_joint_ref` reference is q0, so a zero command is a stand, not stepping in place."""
     stance_fraction: float = 0.55
     """Part of each foot's gait phase scheduled for stance (the `gait_contact` and `swing_height` terms)."""
     swing_height: float = 0.08

@@ -228,12 +228,22 @@ def gait_stance(phase: torch.Tensor, stance_fraction: float) -> torch.Tensor:
     return legs < stance_fraction
 
 
+def _still(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """(N,) whether the gait terms hold a robot still: `RewardConfig.gait_still_stance` and a command
+    that asks for no motion."""
+    if not cfg.gait_still_stance:
+        return torch.zeros_like(s.terminated, dtype=torch.bool)
+    planar = torch.linalg.vector_norm(s.command[:, :2], dim=1)
+    return (planar <= cfg.moving_command) & (torch.abs(s.command[:, 2]) <= cfg.moving_command)
+
+
 def _stance(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    return gait_stance(s.gait_phase_or_raise(), cfg.stance_fraction)
+    return gait_stance(s.gait_phase_or_raise(), cfg.stance_fraction) | _still(s, cfg)[:, None]
 
 
 def reward_gait_contact(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    """mean_feet 1[contact == stance scheduled by the gait clock]."""
+    """mean_feet 1[contact == stance scheduled by the gait clock] (both feet in stance for a robot
+    held still, `RewardConfig.gait_still_stance`)."""
     return torch.mean((s.foot_contact == _stance(s, cfg)).to(s.q.dtype), dim=1)
 
 
@@ -263,10 +273,11 @@ def gait_joint_reference(phase: torch.Tensor, q0: torch.Tensor, cfg: RewardConfi
 
 def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """exp(-2 |q_legs - q_ref|) - 0.2 min(|q_legs - q_ref|, 0.5), q_ref from `gait_joint_reference`
-    (humanoid-gym's reference-joint term; |.| the Euclidean norm over the 12 leg joints, rad)."""
-    err = torch.linalg.vector_norm(
-        s.q[:, :12] - gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg), dim=1
-    )
+    (q0 for a robot held still, `RewardConfig.gait_still_stance`; humanoid-gym's reference-joint
+    term; |.| the Euclidean norm over the 12 leg joints, rad)."""
+    ref = gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg)
+    ref = torch.where(_still(s, cfg)[:, None], s.q0[:12], ref)
+    err = torch.linalg.vector_norm(s.q[:, :12] - ref, dim=1)
     return torch.exp(-2.0 * err) - 0.2 * torch.clamp(err, max=0.5)
 
 
