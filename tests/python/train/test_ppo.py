@@ -163,6 +163,41 @@ def test_ppo_improves_a_constructed_bandit() -> None:
     assert stats["policy/kl"] >= 0.0
 
 
+def test_the_noise_cap_holds_the_std_against_the_entropy_bonus() -> None:
+    """A heavy entropy bonus (against a reward of -|a - a*|^2 / 26) raises the noise: past the cap
+    without one, held at it with one; loaded weights with more noise come in capped."""
+    gen = torch.Generator().manual_seed(0)
+    target = torch.zeros(1 + NUM_ACTIONS, NUM_ACTIONS)
+    stds = {}
+    for cap in (None, 0.4):
+        torch.manual_seed(0)
+        ac = ActorCritic(
+            PROPRIO_DIM,
+            SCAN_SHAPE,
+            2,
+            NUM_ACTIONS,
+            actor_hidden_dims=(16,),
+            critic_hidden_dims=(16,),
+            init_noise_std=0.5,
+            max_noise_std=cap,
+        )
+        assert float(ac.std.detach().max()) == pytest.approx(0.4 if cap else 0.5)
+        ppo = PPO(ac, PPOConfig(num_steps_per_env=4, entropy_coef=1.0), torch.Generator().manual_seed(0))
+        storage = RolloutStorage(4, 32, PROPRIO_DIM, SCAN_DIM, 2, 64, NUM_ACTIONS)
+        for _ in range(3):
+            _bandit_rollout(ac, storage, target, gen)
+            ppo.update(storage)
+        stds[cap] = ac.std.detach().clone()
+    assert float(stds[None].min()) > 0.5
+    np.testing.assert_allclose(stds[0.4], 0.4, rtol=1e-6)
+    capped = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, (16,), (16,), max_noise_std=0.3)
+    capped.load_state_dict({**capped.state_dict(), "log_std": torch.zeros(NUM_ACTIONS)})
+    capped.clamp_noise()
+    np.testing.assert_allclose(capped.std.detach(), 0.3, rtol=1e-6)
+    with pytest.raises(ValueError, match="max_noise_std"):
+        ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, max_noise_std=0.0)
+
+
 class _RecordingAMP:
     """Stands in for `AMP`: records the transitions of every discriminator step."""
 

@@ -198,6 +198,7 @@ class PPO:
             check_gradients("actor-critic", self.actor_critic.named_parameters())
             nn.utils.clip_grad_norm_(self.actor_critic.parameters(), cfg.max_grad_norm)
             self.optimizer.step()
+            self.actor_critic.clamp_noise()
             stats = {f"loss/{name}": value.item() for name, value in terms.items()}
             stats["policy/kl"] = mean_kl
             if amp is not None:

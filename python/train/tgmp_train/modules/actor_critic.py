@@ -113,6 +113,8 @@ class ActorCritic(nn.Module):
         actor_hidden_dims: Actor MLP hidden layers ([512, 256, 128]).
         critic_hidden_dims: Critic MLP hidden layers ([512, 256, 128]).
         init_noise_std: Initial standard deviation of every action dimension.
+        max_noise_std: Cap on every action dimension's standard deviation, kept by `clamp_noise`
+            (None: no cap).
     """
 
     def __init__(
@@ -125,10 +127,14 @@ class ActorCritic(nn.Module):
         actor_hidden_dims: Sequence[int] = (512, 256, 128),
         critic_hidden_dims: Sequence[int] = (512, 256, 128),
         init_noise_std: float = 1.0,
+        max_noise_std: float | None = None,
     ) -> None:
         super().__init__()
         if init_noise_std <= 0.0:
             raise ValueError(f"init_noise_std must be positive, got {init_noise_std}")
+        if max_noise_std is not None and max_noise_std <= 0.0:
+            raise ValueError(f"max_noise_std must be positive, got {max_noise_std}")
+        self.max_noise_std = max_noise_std
         self.num_actions = num_actions
         self.actor_privileged = actor_privileged
         self.actor = Actor(
@@ -138,6 +144,14 @@ class ActorCritic(nn.Module):
         self.critic = mlp(proprio_dim + scan_dim + privileged_dim, critic_hidden_dims, 1)
         self.log_std = nn.Parameter(torch.full((num_actions,), math.log(init_noise_std)))
         self.privileged_normalizer = EmpiricalNormalization(privileged_dim)
+        self.clamp_noise()
+
+    @torch.no_grad()
+    def clamp_noise(self) -> None:
+        """Holds every action dimension's standard deviation at or below `max_noise_std` (called at
+        construction, after loading weights and after every optimiser step)."""
+        if self.max_noise_std is not None:
+            self.log_std.clamp_(max=math.log(self.max_noise_std))
 
     @torch.no_grad()
     def warm_start(self, weights: Mapping[str, torch.Tensor]) -> list[str]:

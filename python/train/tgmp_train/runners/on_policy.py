@@ -230,6 +230,11 @@ class PolicyConfig:
     """Critic MLP hidden layers (paper: [512, 256, 128])."""
     init_noise_std: float = 1.0
     """Initial action standard deviation."""
+    max_noise_std: float | None = None
+    """Opt-in cap on each action dimension's standard deviation, held after every update and on
+    loading a checkpoint (so it also lowers a resumed run's noise); None: no cap. Against the
+    entropy bonus inflating the noise of joints the reward hardly sees (the arms), and the gap
+    between the noisy policy that trains and the mean action that is deployed."""
     actor_privileged: bool = False
     """Feed the privileged observations to the actor too (privileged experts only: not deployable)."""
 
@@ -367,6 +372,7 @@ class OnPolicyRunner:
             actor_hidden_dims=policy.actor_hidden_dims,
             critic_hidden_dims=policy.critic_hidden_dims,
             init_noise_std=policy.init_noise_std,
+            max_noise_std=policy.max_noise_std,
         ).to(self.device)
         self.ppo = PPO(self.actor_critic, ppo, self.generator, mirrors)
         self.amp = amp
@@ -648,6 +654,7 @@ class OnPolicyRunner:
             path = found
         state = load_checkpoint(path, self.device)
         fresh = self.actor_critic.warm_start(state["actor_critic"])
+        self.actor_critic.clamp_noise()
         logger.info("warm start from %s (started fresh: %s)", path, ", ".join(fresh) or "nothing")
 
     def load(self, path: Path) -> None:
@@ -673,6 +680,7 @@ class OnPolicyRunner:
                 "it cannot be resumed, start a run from it with --runner.init-from"
             )
         self.actor_critic.load_state_dict(state["actor_critic"])
+        self.actor_critic.clamp_noise()
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.learning_rate = float(state["learning_rate"])
         for group in self.ppo.optimizer.param_groups:
