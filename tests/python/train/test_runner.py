@@ -7,6 +7,7 @@ robot's, is what is checked here. The real Kuavo environment is exercised in tes
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import lzma
 import pickle
@@ -59,12 +60,14 @@ def _prior() -> CVAEPrior:
     return CVAEPrior(cvae, torch.Generator().manual_seed(0))
 
 
-def _runner(tmp_path: Path, env: VecEnv | None = None, **kwargs) -> OnPolicyRunner:
+def _runner(
+    tmp_path: Path, env: VecEnv | None = None, policy: PolicyConfig = SMALL_POLICY, **kwargs
+) -> OnPolicyRunner:
     env = env or LinearTrackingEnv(num_envs=8, max_episode_length=20)
     disc = Discriminator(hidden_dims=SMALL_AMP.hidden_dims, conditioned=True, scan_embed_dim=8)
     amp = AMP(disc, DecoderExpertSource(_prior(), torch.Generator().manual_seed(0)), SMALL_AMP)
     cfg = RunnerConfig(log_dir=tmp_path / "run", save_interval=2, progress=False, **kwargs)
-    return OnPolicyRunner(env, SMALL_POLICY, SMALL_PPO, RewardGroupWeights(), cfg, amp)
+    return OnPolicyRunner(env, policy, SMALL_PPO, RewardGroupWeights(), cfg, amp)
 
 
 def test_the_test_env_and_the_prior_satisfy_the_protocols() -> None:
@@ -124,6 +127,17 @@ def test_checkpoint_resume_restores_networks_and_iteration(tmp_path: Path) -> No
     assert resumed.ppo.learning_rate == runner.ppo.learning_rate
     resumed.learn(1)
     assert resumed.iteration == 3 and (tmp_path / "b" / "run" / "model_3.pt").exists()
+
+
+def test_a_noise_cap_lowers_a_resumed_runs_noise_and_holds_it(tmp_path: Path) -> None:
+    runner = _runner(tmp_path)
+    runner.learn(2)
+    assert float(runner.actor_critic.std.detach().min()) > 0.5
+    capped = dataclasses.replace(SMALL_POLICY, max_noise_std=0.3)
+    resumed = _runner(tmp_path / "b", policy=capped, resume=tmp_path / "run" / "model_2.pt")
+    np.testing.assert_allclose(resumed.actor_critic.std.detach(), 0.3, rtol=1e-6)
+    resumed.learn(1)
+    assert float(resumed.actor_critic.std.detach().max()) <= 0.3 * (1 + 1e-6)
 
 
 def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(
