@@ -1,0 +1,179 @@
+"""How a walking policy answers its velocity command: a diagnostic for the walking campaign.
+
+Two probes on the robots of `tgmp_train.eval.walking` (the run's environment, flat, pushes off,
+every robot at rest at q0 facing +x):
+
+- **sweep**: the mean forward velocity (after the settling time) on each of a list of held forward
+  commands: the policy's command-to-speed response;
+- **counterfactual**: half the robots are commanded `command`, the other half are commanded the
+  same but their policy input shows `seen` instead; every reward term is summed over the trial for
+  both halves. A half that shows `seen` and collects more reward than the honest half means the
+  reward prefers what `seen` makes the policy do (a policy stuck below its command is then an
+  optimisation problem, not a reward problem).
+
+`--noise` adds the checkpoint's own Gaussian action noise (its ``log_std``), so the probe sees the
+stochastic policy that trains instead of the mean action that is deployed. Run:
+
+    python -m tgmp_train.eval.command_probe --policy runs/walk/model_500.pt --seen 1.0 --noise
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tgmp
+import torch
+import tyro
+
+from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.eval import walking
+from tgmp_train.eval.policies import PolicyFn, load_policy
+from tgmp_train.runners.on_policy import load_checkpoint
+
+
+@dataclass
+class ProbeConfig:
+    """Which policy, which commands."""
+
+    policy: Path
+    """A training checkpoint (``model_<iteration>.pt``, or a milestone's ``.pt.xz``)."""
+    sweep: tuple[float, ...] = (-0.5, -0.3, 0.0, 0.3, 0.5, 0.8, 1.0)
+    """Forward commands of the sweep, m/s (empty: no sweep)."""
+    command: float = 0.5
+    """Forward command of the counterfactual, m/s."""
+    seen: float | None = None
+    """Forward command the counterfactual's second half is shown, m/s (None: no counterfactual)."""
+    trials: int = 16
+    """Robots per command (per half in the counterfactual)."""
+    duration: float = 10.0
+    """Seconds per trial."""
+    noise: bool = False
+    """Add the checkpoint's action noise (the training policy) instead of the mean action."""
+    seed: int = 1
+    """Seed of the environment and of the action noise."""
+    threads: int = 2
+    """Physics threads."""
+
+
+def _env(cfg: ProbeConfig, num_envs: int, env: EnvConfig | None) -> KuavoEnv:
+    eval_cfg = walking.WalkingEvalConfig(
+        policy=cfg.policy, trials=1, duration=cfg.duration, seed=cfg.seed, threads=cfg.threads
+    )
+    if env is not None:
+        eval_cfg = dataclasses.replace(eval_cfg, env=env, env_from_run=False)
+    env_cfg = walking._env_config(eval_cfg)
+    env_cfg.num_envs = num_envs
+    return KuavoEnv(env_cfg)
+
+
+def _noise(cfg: ProbeConfig) -> torch.Tensor | None:
+    if not cfg.noise:
+        return None
+    return torch.exp(load_checkpoint(cfg.policy)["actor_critic"]["log_std"]).float()
+
+
+def _run(
+    cfg: ProbeConfig,
+    policy: PolicyFn,
+    commanded: np.ndarray,
+    shown: np.ndarray,
+    env_cfg: EnvConfig | None,
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Runs robots commanded `commanded` whose policy input shows `shown` (forward, m/s).
+
+    Returns:
+        Whether each robot stayed up, its mean forward velocity after the settling time, and each
+        reward term summed over the trial per robot.
+    """
+    n = commanded.size
+    env = _env(cfg, n, env_cfg)
+    std = _noise(cfg)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    cmd = torch.zeros((n, 3), dtype=torch.float64, device=env.sim_device)
+    cmd[:, 0] = torch.as_tensor(commanded)
+    env.commands[:] = cmd
+    obs = env.place(np.arange(n), *walking._start_poses(env))
+    # The policy input holds the command scaled; the scale is read off the first observation.
+    index = tgmp.HISTORY_DIM
+    scale = float(obs.proprio[0, index]) / float(commanded[0]) if commanded[0] != 0.0 else 1.0
+    steps = int(round(cfg.duration / env.dt))
+    settle = int(round(walking.WalkingEvalConfig.settle / env.dt))
+    alive = np.ones(n, dtype=bool)
+    vx = np.zeros(n)
+    for k in range(steps):
+        proprio = obs.proprio.clone()
+        proprio[:, index] = torch.as_tensor(shown * scale, dtype=proprio.dtype)
+        with torch.no_grad():
+            actions = policy(proprio, obs.height_scan)
+        if std is not None:
+            actions = actions + std * torch.randn(actions.shape, generator=gen)
+        obs, _, terminated, _, _ = env.step(actions)
+        env.commands[:] = cmd
+        alive &= ~terminated.cpu().numpy()
+        if k >= settle:
+            vx += env.base_lin_vel[:, 0].cpu().numpy() / (steps - settle)
+    sums = {name: v.cpu().numpy().copy() for name, v in env.episode_sums.items()}
+    env.close()
+    return alive, vx, sums
+
+
+def sweep(cfg: ProbeConfig, policy: PolicyFn, env: EnvConfig | None = None) -> dict[float, tuple]:
+    """Mean forward velocity and survival per held forward command of `cfg.sweep`."""
+    commands = np.repeat(np.asarray(cfg.sweep, dtype=np.float64), cfg.trials)
+    alive, vx, _ = _run(cfg, policy, commands, commands, env)
+    out = {}
+    for i, c in enumerate(cfg.sweep):
+        ids = slice(i * cfg.trials, (i + 1) * cfg.trials)
+        up = alive[ids]
+        out[c] = (float(vx[ids][up].mean()) if up.any() else float("nan"), float(up.mean()))
+    return out
+
+
+def counterfactual(
+    cfg: ProbeConfig, policy: PolicyFn, env: EnvConfig | None = None
+) -> dict[str, tuple[float, float]]:
+    """Per reward term (and ``total``, ``vx``, ``up``), the mean over the robots that stayed up of
+    the honest half and of the half shown `cfg.seen`."""
+    if cfg.seen is None:
+        raise ValueError("counterfactual: set --seen, the command the second half is shown")
+    commanded = np.full(2 * cfg.trials, cfg.command)
+    shown = commanded.copy()
+    shown[cfg.trials :] = cfg.seen
+    alive, vx, sums = _run(cfg, policy, commanded, shown, env)
+    halves = (slice(0, cfg.trials), slice(cfg.trials, None))
+    out: dict[str, tuple[float, float]] = {}
+
+    def mean(values: np.ndarray) -> tuple[float, float]:
+        return tuple(float(values[h][alive[h]].mean()) if alive[h].any() else float("nan") for h in halves)
+
+    for name, v in sums.items():
+        out[name] = mean(v)
+    out["total"] = mean(sum(sums.values()))
+    out["vx"] = mean(vx)
+    out["up"] = tuple(float(alive[h].mean()) for h in halves)
+    return out
+
+
+def main() -> None:
+    """Command-line entry point: prints the sweep and the counterfactual."""
+    cfg = tyro.cli(ProbeConfig)
+    policy = load_policy(cfg.policy)
+    what = "training policy (with its action noise)" if cfg.noise else "mean action"
+    if cfg.sweep:
+        print(f"sweep, {what}: forward command -> mean v_x, up")
+        for c, (vx, up) in sweep(cfg, policy).items():
+            print(f"  {c:+.2f} m/s -> {vx:+.3f} m/s, up {up:.0%}")
+    if cfg.seen is not None:
+        print(
+            f"counterfactual, {what}: commanded {cfg.command:+.2f}, "
+            f"shown {cfg.command:+.2f} | {cfg.seen:+.2f}"
+        )
+        for name, (a, b) in counterfactual(cfg, policy).items():
+            print(f"  {name:22s} {a:+10.4f} {b:+10.4f}  diff {b - a:+.4f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""The command probe on real MuJoCo rollouts: a standing robot (stiff legs, zero action) answers
+no command, and the counterfactual's halves differ only in what their policy input shows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tgmp
+import torch
+from stiff_legs import stiffen_legs
+from tgmp_train.envs import EnvConfig
+from tgmp_train.eval.command_probe import ProbeConfig, counterfactual, sweep
+
+
+def _env() -> EnvConfig:
+    env = EnvConfig()
+    stiffen_legs(env.robot)
+    env.domain_rand.enabled = False
+    return env
+
+
+def test_a_standing_robot_answers_no_command() -> None:
+    cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(-0.3, 0.0, 0.5), trials=2, duration=3.0)
+    result = sweep(cfg, lambda proprio, scan: torch.zeros(proprio.shape[0], 26), _env())
+    assert set(result) == {-0.3, 0.0, 0.5}
+    for vx, up in result.values():
+        assert up == 1.0 and abs(vx) < 0.05
+
+
+def test_the_shown_half_sees_its_command_and_a_blind_policy_scores_both_halves_alike() -> None:
+    seen_inputs = []
+
+    def blind(proprio: torch.Tensor, scan: torch.Tensor) -> torch.Tensor:
+        seen_inputs.append(proprio[:, tgmp.HISTORY_DIM].clone())
+        return torch.zeros(proprio.shape[0], 26)
+
+    cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(), command=0.5, seen=1.0, trials=2, duration=2.0)
+    out = counterfactual(cfg, blind, _env())
+    shown = seen_inputs[-1].numpy()
+    # The shown half's input holds twice the honest half's (the command is scaled linearly).
+    np.testing.assert_allclose(shown[2:], 2.0 * shown[:2], rtol=1e-6)
+    assert shown[0] != 0.0
+    # A policy that ignores its input moves both halves alike: every term, speed and survival agree.
+    assert out["up"] == (1.0, 1.0)
+    for name, (a, b) in out.items():
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-9), name
+    assert "lin_vel_tracking" in out and out["lin_vel_tracking"][0] > 0.0
+    with pytest.raises(ValueError, match="--seen"):
+        counterfactual(ProbeConfig(policy=Path("unused.pt")), blind, _env())
