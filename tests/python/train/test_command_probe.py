@@ -11,7 +11,8 @@ import tgmp
 import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import EnvConfig
-from tgmp_train.eval.command_probe import ProbeConfig, counterfactual, sweep
+from tgmp_train.eval.command_probe import ProbeConfig, counterfactual, probe_env, sweep
+from tgmp_train.eval.walking import start_poses
 
 
 def _env() -> EnvConfig:
@@ -22,9 +23,10 @@ def _env() -> EnvConfig:
 
 
 def test_a_standing_robot_answers_no_command() -> None:
-    cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(-0.3, 0.0, 0.5), trials=2, duration=3.0)
+    # A zero command first: the policy input's scale is the builder's, not read off the robots.
+    cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(0.0, -0.3, 0.5), trials=2, duration=3.0)
     result = sweep(cfg, lambda proprio, scan: torch.zeros(proprio.shape[0], 26), _env())
-    assert set(result) == {-0.3, 0.0, 0.5}
+    assert set(result) == {0.0, -0.3, 0.5}
     for vx, up in result.values():
         assert up == 1.0 and abs(vx) < 0.05
 
@@ -39,9 +41,14 @@ def test_the_shown_half_sees_its_command_and_a_blind_policy_scores_both_halves_a
     cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(), command=0.5, seen=1.0, trials=2, duration=2.0)
     out = counterfactual(cfg, blind, _env())
     shown = seen_inputs[-1].numpy()
-    # The shown half's input holds twice the honest half's (the command is scaled linearly).
-    np.testing.assert_allclose(shown[2:], 2.0 * shown[:2], rtol=1e-6)
-    assert shown[0] != 0.0
+    # Each half's input is what the observation builder itself writes for its command.
+    for command, rows in ((0.5, shown[:2]), (1.0, shown[2:])):
+        env = probe_env(cfg, 1, _env())
+        env.commands[:, 0] = command
+        built = env.place(np.arange(1), *start_poses(env)).proprio[0, tgmp.HISTORY_DIM]
+        env.close()
+        np.testing.assert_allclose(rows, float(built), rtol=1e-6)
+        assert float(built) != 0.0
     # A policy that ignores its input moves both halves alike: every term, speed and survival agree.
     assert out["up"] == (1.0, 1.0)
     for name, (a, b) in out.items():

@@ -19,7 +19,7 @@ from tgmp_train.eval.walking import (
     CommandResult,
     RunManifestError,
     WalkingEvalConfig,
-    _env_config,
+    env_config,
     evaluate,
     run_env_config,
 )
@@ -84,15 +84,15 @@ def test_the_trained_environment_comes_from_the_run_manifest(tmp_path: Path) -> 
     trained.termination.joint_limit_margin = 0.1
     trained.assist.level = 0.7
     checkpoint = _run_dir(tmp_path, dataclasses.asdict(trained))
-    env = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4))
+    env = env_config(WalkingEvalConfig(policy=checkpoint, trials=4))
     assert env.robot.action_scale == 0.5 and env.termination.joint_limit_margin == 0.1
     assert env.num_envs == 4 * len(COMMANDS) and env.domain_rand.push_interval == 0.0
     assert env.assist.level == 0.0, "the policy walks on its own in the evaluation"
-    held = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, assist_level=0.3))
+    held = env_config(WalkingEvalConfig(policy=checkpoint, trials=4, assist_level=0.3))
     assert held.assist.level == 0.3 and held.assist.level_step == 0.0, "held, no curriculum"
     with pytest.raises(ValueError, match="AssistConfig.level"):
-        _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, assist_level=2.0))
-    default = _env_config(WalkingEvalConfig(policy=checkpoint, trials=4, env_from_run=False))
+        env_config(WalkingEvalConfig(policy=checkpoint, trials=4, assist_level=2.0))
+    default = env_config(WalkingEvalConfig(policy=checkpoint, trials=4, env_from_run=False))
     assert default.robot.action_scale == 0.25 and default.termination.joint_limit_margin == 0.0
     assert run_env_config(tmp_path / "policy.onnx") is None
 
@@ -109,13 +109,13 @@ def test_an_exported_policy_brings_its_gait_clock(tmp_path: Path) -> None:
         PROPRIO_DIM, SCAN_SHAPE, 4, NUM_ACTIONS, actor_hidden_dims=(8,), critic_hidden_dims=(8,)
     )
     policy = export_onnx(model, contract, tmp_path / "clocked.onnx")
-    assert _env_config(WalkingEvalConfig(policy=policy, trials=2)).gait_period_steps == 40
+    assert env_config(WalkingEvalConfig(policy=policy, trials=2)).gait_period_steps == 40
 
 
 def test_a_manifest_from_another_version_is_refused_with_the_way_out(tmp_path: Path) -> None:
     checkpoint = _run_dir(tmp_path, {"num_envs": 8, "retired_field": 1})
     with pytest.raises(RunManifestError, match="retired_field.*--no-env-from-run"):
-        _env_config(WalkingEvalConfig(policy=checkpoint))
+        env_config(WalkingEvalConfig(policy=checkpoint))
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(RunManifestError, match="no readable environment config"):
         run_env_config(checkpoint)

@@ -58,21 +58,22 @@ class ProbeConfig:
     """Physics threads."""
 
 
-def _env(cfg: ProbeConfig, num_envs: int, env: EnvConfig | None) -> KuavoEnv:
+def probe_env(cfg: ProbeConfig, num_envs: int, env: EnvConfig | None) -> KuavoEnv:
+    """The walking evaluation's environment (`walking.env_config`) with `num_envs` robots; `env`
+    replaces the run's environment when given."""
     eval_cfg = walking.WalkingEvalConfig(
         policy=cfg.policy, trials=1, duration=cfg.duration, seed=cfg.seed, threads=cfg.threads
     )
     if env is not None:
         eval_cfg = dataclasses.replace(eval_cfg, env=env, env_from_run=False)
-    env_cfg = walking._env_config(eval_cfg)
+    env_cfg = walking.env_config(eval_cfg)
     env_cfg.num_envs = num_envs
     return KuavoEnv(env_cfg)
 
 
-def _noise(cfg: ProbeConfig) -> torch.Tensor | None:
-    if not cfg.noise:
-        return None
-    return torch.exp(load_checkpoint(cfg.policy)["actor_critic"]["log_std"]).float()
+def checkpoint_noise(path: Path) -> torch.Tensor:
+    """(26,) the action standard deviation a checkpoint trains with."""
+    return torch.exp(load_checkpoint(path)["actor_critic"]["log_std"]).float()
 
 
 def _run(
@@ -81,35 +82,36 @@ def _run(
     commanded: np.ndarray,
     shown: np.ndarray,
     env_cfg: EnvConfig | None,
+    noise_std: torch.Tensor | None,
 ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """Runs robots commanded `commanded` whose policy input shows `shown` (forward, m/s).
+    """Runs robots commanded `commanded` whose policy input shows `shown` (forward, m/s), with
+    Gaussian action noise of `noise_std` when given.
 
     Returns:
         Whether each robot stayed up, its mean forward velocity after the settling time, and each
         reward term summed over the trial per robot.
     """
     n = commanded.size
-    env = _env(cfg, n, env_cfg)
-    std = _noise(cfg)
+    env = probe_env(cfg, n, env_cfg)
     gen = torch.Generator().manual_seed(cfg.seed)
     cmd = torch.zeros((n, 3), dtype=torch.float64, device=env.sim_device)
     cmd[:, 0] = torch.as_tensor(commanded)
     env.commands[:] = cmd
-    obs = env.place(np.arange(n), *walking._start_poses(env))
-    # The policy input holds the command scaled; the scale is read off the first observation.
+    obs = env.place(np.arange(n), *walking.start_poses(env))
+    # The policy input holds the command times the observation builder's scale (tgmp-core's).
     index = tgmp.HISTORY_DIM
-    scale = float(obs.proprio[0, index]) / float(commanded[0]) if commanded[0] != 0.0 else 1.0
+    shown_input = torch.as_tensor(shown * env.observation.builder.config["command_scale"][0])
     steps = int(round(cfg.duration / env.dt))
     settle = int(round(walking.WalkingEvalConfig.settle / env.dt))
     alive = np.ones(n, dtype=bool)
     vx = np.zeros(n)
     for k in range(steps):
         proprio = obs.proprio.clone()
-        proprio[:, index] = torch.as_tensor(shown * scale, dtype=proprio.dtype)
+        proprio[:, index] = shown_input.to(proprio.dtype)
         with torch.no_grad():
             actions = policy(proprio, obs.height_scan)
-        if std is not None:
-            actions = actions + std * torch.randn(actions.shape, generator=gen)
+        if noise_std is not None:
+            actions = actions + noise_std * torch.randn(actions.shape, generator=gen)
         obs, _, terminated, _, _ = env.step(actions)
         env.commands[:] = cmd
         alive &= ~terminated.cpu().numpy()
@@ -120,10 +122,16 @@ def _run(
     return alive, vx, sums
 
 
-def sweep(cfg: ProbeConfig, policy: PolicyFn, env: EnvConfig | None = None) -> dict[float, tuple]:
-    """Mean forward velocity and survival per held forward command of `cfg.sweep`."""
+def sweep(
+    cfg: ProbeConfig,
+    policy: PolicyFn,
+    env: EnvConfig | None = None,
+    noise_std: torch.Tensor | None = None,
+) -> dict[float, tuple]:
+    """Mean forward velocity and survival per held forward command of `cfg.sweep` (with action
+    noise of `noise_std` when given)."""
     commands = np.repeat(np.asarray(cfg.sweep, dtype=np.float64), cfg.trials)
-    alive, vx, _ = _run(cfg, policy, commands, commands, env)
+    alive, vx, _ = _run(cfg, policy, commands, commands, env, noise_std)
     out = {}
     for i, c in enumerate(cfg.sweep):
         ids = slice(i * cfg.trials, (i + 1) * cfg.trials)
@@ -133,7 +141,10 @@ def sweep(cfg: ProbeConfig, policy: PolicyFn, env: EnvConfig | None = None) -> d
 
 
 def counterfactual(
-    cfg: ProbeConfig, policy: PolicyFn, env: EnvConfig | None = None
+    cfg: ProbeConfig,
+    policy: PolicyFn,
+    env: EnvConfig | None = None,
+    noise_std: torch.Tensor | None = None,
 ) -> dict[str, tuple[float, float]]:
     """Per reward term (and ``total``, ``vx``, ``up``), the mean over the robots that stayed up of
     the honest half and of the half shown `cfg.seen`."""
@@ -142,7 +153,7 @@ def counterfactual(
     commanded = np.full(2 * cfg.trials, cfg.command)
     shown = commanded.copy()
     shown[cfg.trials :] = cfg.seen
-    alive, vx, sums = _run(cfg, policy, commanded, shown, env)
+    alive, vx, sums = _run(cfg, policy, commanded, shown, env, noise_std)
     halves = (slice(0, cfg.trials), slice(cfg.trials, None))
     out: dict[str, tuple[float, float]] = {}
 
@@ -161,17 +172,18 @@ def main() -> None:
     """Command-line entry point: prints the sweep and the counterfactual."""
     cfg = tyro.cli(ProbeConfig)
     policy = load_policy(cfg.policy)
+    noise_std = checkpoint_noise(cfg.policy) if cfg.noise else None
     what = "training policy (with its action noise)" if cfg.noise else "mean action"
     if cfg.sweep:
         print(f"sweep, {what}: forward command -> mean v_x, up")
-        for c, (vx, up) in sweep(cfg, policy).items():
+        for c, (vx, up) in sweep(cfg, policy, noise_std=noise_std).items():
             print(f"  {c:+.2f} m/s -> {vx:+.3f} m/s, up {up:.0%}")
     if cfg.seen is not None:
         print(
             f"counterfactual, {what}: commanded {cfg.command:+.2f}, "
             f"shown {cfg.command:+.2f} | {cfg.seen:+.2f}"
         )
-        for name, (a, b) in counterfactual(cfg, policy).items():
+        for name, (a, b) in counterfactual(cfg, policy, noise_std=noise_std).items():
             print(f"  {name:22s} {a:+10.4f} {b:+10.4f}  diff {b - a:+.4f}")
 
 

@@ -148,7 +148,9 @@ def policy_env_config(policy: Path | None, env: EnvConfig, from_run: bool, assis
     return out
 
 
-def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
+def env_config(cfg: WalkingEvalConfig) -> EnvConfig:
+    """The environment of the trials: the policy's (`policy_env_config`) on flat ground, pushes
+    off, commands held, one robot per trial and command."""
     env = policy_env_config(cfg.policy, cfg.env, cfg.env_from_run, cfg.assist_level)
     env.num_envs = cfg.trials * len(COMMANDS)
     env.seed = cfg.seed
@@ -161,7 +163,7 @@ def _env_config(cfg: WalkingEvalConfig) -> EnvConfig:
     return env
 
 
-def _start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every robot at rest at q0 on its spawn point, facing +x."""
     n = env.num_envs
     base = np.zeros((n, 3))
@@ -182,11 +184,11 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
         The figures per command name.
     """
     policy = policy or load_policy(cfg.policy)
-    env = KuavoEnv(_env_config(cfg))
+    env = KuavoEnv(env_config(cfg))
     group = np.repeat(np.arange(len(COMMANDS)), cfg.trials)
     cmd = torch.as_tensor(np.asarray(list(COMMANDS.values()), dtype=np.float64)[group], device=env.sim_device)
     env.commands[:] = cmd
-    obs = env.place(np.arange(env.num_envs), *_start_poses(env))
+    obs = env.place(np.arange(env.num_envs), *start_poses(env))
     steps = int(round(cfg.duration / env.dt))
     settle = int(round(cfg.settle / env.dt))
     alive = np.ones(env.num_envs, dtype=bool)
