@@ -229,16 +229,15 @@ def gait_stance(phase: torch.Tensor, stance_fraction: float) -> torch.Tensor:
 
 
 def _still(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    """(N,) whether the gait terms hold a robot still: `RewardConfig.gait_still_stance` and a command
-    that asks for no motion."""
-    if not cfg.gait_still_stance:
-        return torch.zeros_like(s.terminated, dtype=torch.bool)
+    """(N,) whether a robot's command asks for no motion (the gait terms hold it still under
+    `RewardConfig.gait_still_stance`)."""
     planar = torch.linalg.vector_norm(s.command[:, :2], dim=1)
     return (planar <= cfg.moving_command) & (torch.abs(s.command[:, 2]) <= cfg.moving_command)
 
 
 def _stance(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    return gait_stance(s.gait_phase_or_raise(), cfg.stance_fraction) | _still(s, cfg)[:, None]
+    stance = gait_stance(s.gait_phase_or_raise(), cfg.stance_fraction)
+    return stance | _still(s, cfg)[:, None] if cfg.gait_still_stance else stance
 
 
 def reward_gait_contact(s: StepState, cfg: RewardConfig) -> torch.Tensor:
@@ -276,7 +275,8 @@ def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     (q0 for a robot held still, `RewardConfig.gait_still_stance`; humanoid-gym's reference-joint
     term; |.| the Euclidean norm over the 12 leg joints, rad)."""
     ref = gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg)
-    ref = torch.where(_still(s, cfg)[:, None], s.q0[:12], ref)
+    if cfg.gait_still_stance:
+        ref = torch.where(_still(s, cfg)[:, None], s.q0[:12], ref)
     err = torch.linalg.vector_norm(s.q[:, :12] - ref, dim=1)
     return torch.exp(-2.0 * err) - 0.2 * torch.clamp(err, max=0.5)
 
