@@ -10,7 +10,7 @@ import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
 from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
-from tgmp_train.envs.rewards import gait_stance
+from tgmp_train.envs.rewards import gait_stance, gait_stride_rate
 
 KINDS = TerrainConfig().kinds
 
@@ -82,6 +82,22 @@ def test_the_gait_clock_runs_per_robot_from_each_reset_and_pays_the_contact_sche
             stance = gait_stance(phase, cfg.rewards.stance_fraction)
             paid = env.dt * (env.foot_contact == stance).double().mean(dim=1)
             assert info["log"]["reward/gait_contact"] == pytest.approx(float(paid.mean()), rel=1e-12)
+    env.close()
+
+
+def test_the_stride_reference_takes_its_rate_from_the_clock_and_the_urdf() -> None:
+    cfg = small_config(("flat",))
+    cfg.rewards.gait_stride = True
+    with pytest.raises(ValueError, match="gait_stride needs a gait clock"):
+        KuavoEnv(cfg)
+    cfg.gait_period_steps = 40
+    cfg.rewards.weights.gait_joint_ref = 1.0
+    env = KuavoEnv(cfg)
+    stance_seconds = cfg.rewards.stance_fraction * 40 * env.dt
+    assert env.gait_stride_rate == gait_stride_rate(env.kinematics, np.asarray(cfg.robot.q0), stance_seconds)
+    env.reset()
+    _, reward, *_ = env.step(torch.zeros(2, 26))
+    assert torch.isfinite(reward).all()
     env.close()
 
 

@@ -25,6 +25,7 @@ from tgmp_train.envs.rewards import (
     compute_rewards,
     gait_joint_reference,
     gait_stance,
+    gait_stride_rate,
 )
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 
@@ -271,6 +272,107 @@ def test_the_gait_reference_lifts_the_swing_sole_level() -> None:
     assert 0.05 < lift < 0.15, lift
     quat = poses[:, foot, 3:]
     assert abs(abs(float(np.dot(quat[0], quat[1]))) - 1.0) < 1e-6
+
+
+def _mujoco_legs():
+    """The URDF in MuJoCo (base fixed, the independent oracle): the model, its data and the
+    qpos address of each leg joint, left then right."""
+    mujoco = pytest.importorskip("mujoco")
+    from tgmp_train.envs.config import RobotConfig
+    from tgmp_train.envs.scene import load_robot_spec
+
+    model = load_robot_spec(RobotConfig(urdf=URDF)).compile()
+    adr = [model.joint(f"leg_{side}{k}_joint").qposadr[0] for side in "lr" for k in range(1, 7)]
+    return mujoco, model, mujoco.MjData(model), np.array(adr)
+
+
+def _feet(legs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo's positions (M, 2, 3) and orientations (M, 2, 4) of both ankle-pitch links for M
+    leg poses (M, 12)."""
+    mujoco, model, data, adr = _mujoco_legs()
+    pos, quat = [], []
+    for q in legs:
+        data.qpos[:] = 0.0
+        data.qpos[adr] = q
+        mujoco.mj_kinematics(model, data)
+        ids = [model.body(f"leg_{side}6_link").id for side in "lr"]
+        pos.append(data.xpos[ids].copy())
+        quat.append(data.xquat[ids].copy())
+    return np.array(pos), np.array(quat)
+
+
+def test_the_stride_rate_is_half_a_stance_over_the_hip_to_ankle_distance() -> None:
+    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
+    robot = tgmp.RobotModel.from_urdf(str(URDF))
+    q0 = np.asarray(tgmp.DEFAULT_Q0)
+    mujoco, model, data, adr = _mujoco_legs()
+    data.qpos[adr] = q0[:12]
+    mujoco.mj_kinematics(model, data)
+    hip, ankle = data.xpos[model.body("leg_l3_link").id], data.xpos[model.body("leg_l5_link").id]
+    length = float(np.linalg.norm(ankle - hip))
+    assert 0.5 < length < 0.7, length
+    assert gait_stride_rate(robot, q0, 0.44) == pytest.approx(0.22 / length, rel=1e-9)
+
+
+@pytest.mark.parametrize("speed", [0.5, -0.3, 1.0])
+def test_the_stride_reference_carries_the_stance_foot_back_at_the_commanded_speed(speed: float) -> None:
+    """MuJoCo's kinematics of the reference over one gait cycle: each stance foot moves from in
+    front of the hip to behind it (forward command) by the commanded speed times the stance
+    duration, at a steady pace and with the sole level, and the swing brings it back."""
+    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
+    robot = tgmp.RobotModel.from_urdf(str(URDF))
+    q0 = torch.from_numpy(np.asarray(tgmp.DEFAULT_Q0, dtype=np.float64))
+    stance_seconds = 0.44
+    rate = gait_stride_rate(robot, q0.numpy(), stance_seconds)
+    cfg = RewardConfig(stance_fraction=0.55)
+    phase = torch.linspace(0.0, 1.0, 41, dtype=torch.float64)[:-1]
+    command = torch.full_like(phase, speed)
+    ref = gait_joint_reference(phase, q0, cfg, command, rate).numpy()
+    pos, quat = _feet(ref)
+    pos0, quat0 = _feet(q0[:12].numpy()[None])
+    stance = gait_stance(phase, cfg.stance_fraction).numpy()
+    for leg in range(2):
+        x = pos[:, leg, 0]
+        start = np.flatnonzero(stance[:, leg] & ~np.roll(stance[:, leg], 1))[0]
+        order = np.roll(np.arange(40), -start)  # the cycle from this leg's touchdown
+        xs = x[order]
+        n_stance = int(stance[:, leg].sum())
+        travel = xs[n_stance - 1] - xs[0]
+        # From touchdown (leg phase 0) to the last stance sample, a part of the stance (the foot's
+        # x is the sine of the swept angle about the hip: within 1 % of linear in the angle).
+        last = float((phase[order[n_stance - 1]] + 0.5 * leg) % 1.0)
+        expected = -speed * stance_seconds * last / cfg.stance_fraction
+        assert travel == pytest.approx(expected, rel=0.02), (leg, travel, expected)
+        pace = np.diff(xs[:n_stance])
+        assert np.all(np.sign(pace) == -np.sign(speed))
+        assert pace.max() / pace.min() < 1.1
+        # Centred on the q0 foot, and back in front (or behind) at the end of the swing.
+        assert xs[0] + xs[n_stance] == pytest.approx(2 * pos0[0, leg, 0], abs=0.2 * abs(travel))
+        assert np.sign(xs[-1] - pos0[0, leg, 0]) == np.sign(speed)
+        # The sole keeps q0's orientation over the stance (the swing's lift is checked below).
+        dots = np.abs(np.einsum("mi,i->m", quat[order[:n_stance], leg], quat0[0, leg]))
+        np.testing.assert_allclose(dots, 1.0, atol=1e-9)
+
+
+def test_the_stride_is_off_unless_asked_and_is_none_on_a_zero_command() -> None:
+    q0 = torch.zeros(26, dtype=torch.float64)
+    phase = torch.tensor([0.1, 0.4, 0.7], dtype=torch.float64)
+    plain = gait_joint_reference(phase, q0, CFG)
+    zero = gait_joint_reference(phase, q0, CFG, torch.zeros(3, dtype=torch.float64), 0.37)
+    np.testing.assert_array_equal(plain, zero)
+    moving = gait_joint_reference(phase, q0, CFG, torch.full((3,), 0.5, dtype=torch.float64), 0.37)
+    assert float(torch.abs(moving - plain).max()) > 0.1
+    s = constructed_state()
+    stride_cfg = dataclasses.replace(CFG, gait_stride=True)
+    with pytest.raises(ValueError, match="gait_stride needs StepState.gait_stride_rate"):
+        REWARD_TERMS["gait_joint_ref"](s, stride_cfg)
+    # Robot 0 is commanded 1 m/s forward: its reference strides, so its reward changes; robot 1's
+    # command is zero and its reward does not.
+    striding = dataclasses.replace(s, gait_stride_rate=0.37)
+    paid = REWARD_TERMS["gait_joint_ref"](striding, stride_cfg)
+    before = REWARD_TERMS["gait_joint_ref"](s, CFG)
+    assert float(paid[0]) != float(before[0])
+    assert float(paid[1]) == float(before[1])
 
 
 def test_every_term_has_a_weight() -> None:

@@ -363,6 +363,11 @@ class RewardConfig:
     most `moving_command`, m/s and rad/s) the gait terms schedule both feet for stance: the
     `gait_contact` term pays both feet down, `swing_height` asks for no swing and the
     `gait_joint_ref` reference is q0, so a zero command is a stand, not stepping in place."""
+    gait_stride: bool = False
+    """Opt-in, not in the paper: the `gait_joint_ref` reference also strides with the commanded
+    forward speed (each stance foot sweeps from in front of the hip to behind it at that speed,
+    the swing brings it back; `rewards.gait_joint_reference`), so a faster or a backward command
+    asks for a matching stride instead of the clock's stepping in place."""
     stance_fraction: float = 0.55
     """Part of each foot's gait phase scheduled for stance (the `gait_contact` and `swing_height` terms)."""
     swing_height: float = 0.08

@@ -55,7 +55,7 @@ from tgmp_train.envs.observations import (
 from tgmp_train.envs.pushes import PushSchedule
 from tgmp_train.envs.randomization import make_variants, set_policy_gains
 from tgmp_train.envs.reference_init import ReferenceFrames
-from tgmp_train.envs.rewards import StepState, compute_rewards
+from tgmp_train.envs.rewards import StepState, compute_rewards, gait_stride_rate
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 from tgmp_train.envs.terrain_grid import TerrainGrid
@@ -134,6 +134,14 @@ class KuavoEnv:
         self.observation = ObservationPath(
             self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64), cfg.gait_period_steps
         )
+        self.gait_stride_rate: float | None = None
+        if cfg.rewards.gait_stride:
+            if cfg.gait_period_steps == 0:
+                raise ValueError(
+                    "RewardConfig.gait_stride needs a gait clock: set EnvConfig.gait_period_steps"
+                )
+            stance = cfg.rewards.stance_fraction * cfg.gait_period_steps * self.dt
+            self.gait_stride_rate = gait_stride_rate(self.kinematics, np.asarray(cfg.robot.q0), stance)
         self._terrain_floor = self.grid.terrain.bounds[0][2]
         self._foot = tgmp.FootGeometry.kuavo()
         ri = cfg.reference_init
@@ -556,6 +564,7 @@ class KuavoEnv:
             terminated=terminated,
             feet_height=self.feet_height,
             gait_phase=self.gait_phase,
+            gait_stride_rate=self.gait_stride_rate,
             q0=self.q0,
         )
 

@@ -57,6 +57,9 @@ class StepState:
         q0: (26,) the default joint positions, rad.
         gait_phase: (N,) the gait phase in [0, 1) of the observation the action was chosen on,
             None without a gait clock.
+        gait_stride_rate: the stride's hip-pitch sweep per m/s of forward command, as the sine of
+            the angle (half a stance duration over the leg length, s/m); None when
+            `RewardConfig.gait_stride` is off (see `gait_stride_rate`).
     """
 
     base_lin_vel: torch.Tensor
@@ -85,6 +88,7 @@ class StepState:
     feet_height: torch.Tensor
     q0: torch.Tensor
     gait_phase: torch.Tensor | None = None
+    gait_stride_rate: float | None = None
     _foothold: dict[tuple[float, float], tuple[torch.Tensor, torch.Tensor]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -260,21 +264,70 @@ LEG_FLEX = np.zeros(12)
 LEG_FLEX[[2, 3, 4, 8, 9, 10]] = [-1.0, 2.0, -1.0, -1.0, 2.0, -1.0]
 
 
-def gait_joint_reference(phase: torch.Tensor, q0: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:
+#: Per leg: hip pitch and ankle pitch turn -1 : +1 rad for a stride, which swings the foot forward
+#: about the hip pitch axis with the sole kept level.
+LEG_STRIDE = np.zeros(12)
+LEG_STRIDE[[2, 4, 8, 10]] = [-1.0, 1.0, -1.0, 1.0]
+
+#: The left leg's links whose origins lie on its hip pitch and ankle pitch axes: the foot swings
+#: about the one at the distance of the other.
+STRIDE_LINKS = ("leg_l3_link", "leg_l5_link")
+
+
+def gait_stride_rate(kinematics: tgmp.RobotModel, q0: np.ndarray, stance_seconds: float) -> float:
+    """`StepState.gait_stride_rate` for a robot: half a stance duration over the leg length,
+    s/m, the leg length the distance from the hip pitch axis to the ankle pitch axis at the pose
+    q0 (tgmp forward kinematics of the URDF; q0 the policy joints, any joints after them at 0).
+
+    A stance foot that stays on the ground while the base moves at v passes under the hip from
+    v * stance_seconds / 2 in front to as far behind, which is hip pitch asin(v * rate) either
+    side of q0."""
+    q = np.zeros(kinematics.dof)
+    q[: len(q0)] = q0
+    pose = kinematics.forward_kinematics(q)[0]
+    hip, ankle = (pose[kinematics.link_index(name), :3] for name in STRIDE_LINKS)
+    return 0.5 * stance_seconds / float(np.linalg.norm(ankle - hip))
+
+
+def gait_joint_reference(
+    phase: torch.Tensor,
+    q0: torch.Tensor,
+    cfg: RewardConfig,
+    forward: torch.Tensor | None = None,
+    stride_rate: float | None = None,
+) -> torch.Tensor:
     """(N, 12) leg joint targets of the gait clock: q0 plus, for a foot in its swing part of the
-    phase, `gait_joint_amplitude` times a half sine over the swing times `LEG_FLEX`."""
+    phase, `gait_joint_amplitude` times a half sine over the swing times `LEG_FLEX`.
+
+    With `forward` ((N,) commanded forward speed, m/s) and `stride_rate` (`gait_stride_rate`), each
+    leg also strides (`RewardConfig.gait_stride`): over its stance the foot sweeps at the
+    commanded speed from in front of the hip to behind it (hip pitch +-asin(v * rate), at most
+    30 degrees, times `LEG_STRIDE`), and over its swing it returns on a half cosine; a backward
+    command sweeps the other way."""
     legs = torch.stack([phase, (phase + 0.5) % 1.0], dim=1)
     swing = torch.clamp((legs - cfg.stance_fraction) / (1.0 - cfg.stance_fraction), 0.0, 1.0)
     lift = cfg.gait_joint_amplitude * torch.sin(np.pi * swing)
     offset = torch.repeat_interleave(lift, 6, dim=1) * torch.from_numpy(LEG_FLEX).to(lift.device)
+    if forward is not None and stride_rate is not None:
+        angle = torch.asin(torch.clamp(forward * stride_rate, -0.5, 0.5))
+        stance = legs < cfg.stance_fraction
+        sweep = torch.where(stance, 1.0 - 2.0 * legs / cfg.stance_fraction, -torch.cos(np.pi * swing))
+        stride = torch.repeat_interleave(sweep * angle[:, None], 6, dim=1)
+        offset = offset + stride * torch.from_numpy(LEG_STRIDE).to(lift.device)
     return q0[:12] + offset
 
 
 def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """exp(-2 |q_legs - q_ref|) - 0.2 min(|q_legs - q_ref|, 0.5), q_ref from `gait_joint_reference`
-    (q0 for a robot held still, `RewardConfig.gait_still_stance`; humanoid-gym's reference-joint
-    term; |.| the Euclidean norm over the 12 leg joints, rad)."""
-    ref = gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg)
+    (striding with the forward command under `RewardConfig.gait_stride`; q0 for a robot held
+    still, `RewardConfig.gait_still_stance`; humanoid-gym's reference-joint term; |.| the
+    Euclidean norm over the 12 leg joints, rad)."""
+    forward, rate = None, None
+    if cfg.gait_stride:
+        if s.gait_stride_rate is None:
+            raise ValueError("RewardConfig.gait_stride needs StepState.gait_stride_rate (gait_stride_rate)")
+        forward, rate = s.command[:, 0], s.gait_stride_rate
+    ref = gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg, forward, rate)
     if cfg.gait_still_stance:
         ref = torch.where(_still(s, cfg)[:, None], s.q0[:12], ref)
     err = torch.linalg.vector_norm(s.q[:, :12] - ref, dim=1)
