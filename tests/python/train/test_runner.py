@@ -11,6 +11,7 @@ import dataclasses
 import json
 import lzma
 import pickle
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -138,6 +139,26 @@ def test_a_noise_cap_lowers_a_resumed_runs_noise_and_holds_it(tmp_path: Path) ->
     np.testing.assert_allclose(resumed.actor_critic.std.detach(), 0.3, rtol=1e-6)
     resumed.learn(1)
     assert float(resumed.actor_critic.std.detach().max()) <= 0.3 * (1 + 1e-6)
+
+
+def test_the_recorded_commit_says_when_tracked_files_differ_from_it(tmp_path: Path) -> None:
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    assert on_policy.git_commit(repo) == "unknown"
+
+    def git(*args: str) -> str:
+        out = subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+
+    git("init", "-q")
+    (repo / "train.py").write_text("a = 1\n")
+    git("add", "train.py")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    head = git("rev-parse", "HEAD")
+    (repo / "notes.txt").write_text("untracked files do not train\n")
+    assert on_policy.git_commit(repo) == head
+    (repo / "train.py").write_text("a = 2\n")
+    assert on_policy.git_commit(repo) == head + "-dirty"
 
 
 def test_a_run_directory_resumes_from_its_newest_checkpoint_with_its_counters(

@@ -168,20 +168,22 @@ def load_checkpoint(path: Path, device: torch.device | str = "cpu") -> dict:
     return state
 
 
-def git_commit() -> str:
-    """The commit of the checkout this package runs from (``unknown`` outside a git checkout)."""
+def git_commit(path: Path | None = None) -> str:
+    """The commit of the checkout at `path` (default: the one this package runs from), with
+    ``-dirty`` appended when tracked files differ from it, so a run started from uncommitted code
+    says so; ``unknown`` outside a git checkout."""
+    cwd = path if path is not None else Path(__file__).resolve().parent
+
+    def git(*args: str) -> str:
+        out = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10, check=True)
+        return out.stdout.strip()
+
     try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        )
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no") != ""
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    return out.stdout.strip()
+    return commit + "-dirty" if dirty else commit
 
 
 @dataclass
