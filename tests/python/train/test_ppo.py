@@ -171,16 +171,8 @@ def test_the_noise_cap_holds_the_std_against_the_entropy_bonus() -> None:
     stds = {}
     for cap in (None, 0.4):
         torch.manual_seed(0)
-        ac = ActorCritic(
-            PROPRIO_DIM,
-            SCAN_SHAPE,
-            2,
-            NUM_ACTIONS,
-            actor_hidden_dims=(16,),
-            critic_hidden_dims=(16,),
-            init_noise_std=0.5,
-            max_noise_std=cap,
-        )
+        dims = (PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, (16,), (16,))
+        ac = ActorCritic(*dims, init_noise_std=0.5, max_noise_std=cap)
         assert float(ac.std.detach().max()) == pytest.approx(0.4 if cap else 0.5)
         ppo = PPO(ac, PPOConfig(num_steps_per_env=4, entropy_coef=1.0), torch.Generator().manual_seed(0))
         storage = RolloutStorage(4, 32, PROPRIO_DIM, SCAN_DIM, 2, 64, NUM_ACTIONS)
@@ -192,8 +184,10 @@ def test_the_noise_cap_holds_the_std_against_the_entropy_bonus() -> None:
     np.testing.assert_allclose(stds[0.4], 0.4, rtol=1e-6)
     capped = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, (16,), (16,), max_noise_std=0.3)
     capped.load_state_dict({**capped.state_dict(), "log_std": torch.zeros(NUM_ACTIONS)})
-    capped.clamp_noise()
     np.testing.assert_allclose(capped.std.detach(), 0.3, rtol=1e-6)
+    warmed = ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, (16,), (16,), max_noise_std=0.3)
+    warmed.warm_start({**capped.state_dict(), "log_std": torch.zeros(NUM_ACTIONS)})
+    np.testing.assert_allclose(warmed.std.detach(), 0.3, rtol=1e-6)
     with pytest.raises(ValueError, match="max_noise_std"):
         ActorCritic(PROPRIO_DIM, SCAN_SHAPE, 2, NUM_ACTIONS, max_noise_std=0.0)
 

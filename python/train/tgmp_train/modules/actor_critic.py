@@ -101,6 +101,11 @@ class Actor(nn.Module):
         return self.net(torch.cat(parts, dim=-1))
 
 
+def _clamp_noise_after_load(module: ActorCritic, _incompatible_keys: object) -> None:
+    """`load_state_dict` post-hook: loaded weights with more noise than the cap come in capped."""
+    module.clamp_noise()
+
+
 class ActorCritic(nn.Module):
     """Gaussian actor and value critic.
 
@@ -145,11 +150,13 @@ class ActorCritic(nn.Module):
         self.log_std = nn.Parameter(torch.full((num_actions,), math.log(init_noise_std)))
         self.privileged_normalizer = EmpiricalNormalization(privileged_dim)
         self.clamp_noise()
+        self.register_load_state_dict_post_hook(_clamp_noise_after_load)
 
     @torch.no_grad()
     def clamp_noise(self) -> None:
         """Holds every action dimension's standard deviation at or below `max_noise_std` (called at
-        construction, after loading weights and after every optimiser step)."""
+        construction, after `load_state_dict` and `warm_start`, and by PPO after every optimiser
+        step)."""
         if self.max_noise_std is not None:
             self.log_std.clamp_(max=math.log(self.max_noise_std))
 
@@ -195,6 +202,7 @@ class ActorCritic(nn.Module):
                 )
             else:
                 value.copy_(source)
+        self.clamp_noise()
         return fresh
 
     @torch.no_grad()

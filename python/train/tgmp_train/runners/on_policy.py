@@ -656,7 +656,6 @@ class OnPolicyRunner:
             path = found
         state = load_checkpoint(path, self.device)
         fresh = self.actor_critic.warm_start(state["actor_critic"])
-        self.actor_critic.clamp_noise()
         logger.info("warm start from %s (started fresh: %s)", path, ", ".join(fresh) or "nothing")
 
     def load(self, path: Path) -> None:
@@ -682,7 +681,6 @@ class OnPolicyRunner:
                 "it cannot be resumed, start a run from it with --runner.init-from"
             )
         self.actor_critic.load_state_dict(state["actor_critic"])
-        self.actor_critic.clamp_noise()
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.learning_rate = float(state["learning_rate"])
         for group in self.ppo.optimizer.param_groups:
