@@ -94,7 +94,7 @@ def test_the_stride_reference_takes_its_rate_from_the_clock_and_the_urdf() -> No
     cfg.rewards.weights.gait_joint_ref = 1.0
     env = KuavoEnv(cfg)
     stance_seconds = cfg.rewards.stance_fraction * 40 * env.dt
-    assert env.gait_stride_rate == gait_stride_rate(env.kinematics, np.asarray(cfg.robot.q0), stance_seconds)
+    assert env.gait_stride_rate == gait_stride_rate(env.robot_spec, np.asarray(cfg.robot.q0), stance_seconds)
     env.reset()
     _, reward, *_ = env.step(torch.zeros(2, 26))
     assert torch.isfinite(reward).all()

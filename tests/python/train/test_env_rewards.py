@@ -8,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tgmp
 import torch
+from tgmp_train.data.robot import RobotSpec
 from tgmp_train.envs import config as config_module
 from tgmp_train.envs.config import (
     REWARD_GROUPS,
@@ -260,7 +262,6 @@ def test_a_still_command_holds_both_feet_in_stance_for_the_gait_terms() -> None:
 def test_the_gait_reference_lifts_the_swing_sole_level() -> None:
     """Forward kinematics of the URDF (tgmp, checked against MuJoCo elsewhere): the reference's
     mid-swing flexion raises the sole towards the hip and keeps it level."""
-    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
     robot = tgmp.RobotModel.from_urdf(str(URDF))
     q0 = np.zeros(robot.dof)
     q0[:26] = tgmp.DEFAULT_Q0
@@ -302,8 +303,7 @@ def _feet(legs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_the_stride_rate_is_half_a_stance_over_the_hip_to_ankle_distance() -> None:
-    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
-    robot = tgmp.RobotModel.from_urdf(str(URDF))
+    robot = RobotSpec.from_urdf(URDF)
     q0 = np.asarray(tgmp.DEFAULT_Q0)
     mujoco, model, data, adr = _mujoco_legs()
     data.qpos[adr] = q0[:12]
@@ -319,8 +319,7 @@ def test_the_stride_reference_carries_the_stance_foot_back_at_the_commanded_spee
     """MuJoCo's kinematics of the reference over one gait cycle: each stance foot moves from in
     front of the hip to behind it (forward command) by the commanded speed times the stance
     duration, at a steady pace and with the sole level, and the swing brings it back."""
-    tgmp = pytest.importorskip("tgmp", reason="the tgmp bindings are not built")
-    robot = tgmp.RobotModel.from_urdf(str(URDF))
+    robot = RobotSpec.from_urdf(URDF)
     q0 = torch.from_numpy(np.asarray(tgmp.DEFAULT_Q0, dtype=np.float64))
     stance_seconds = 0.44
     rate = gait_stride_rate(robot, q0.numpy(), stance_seconds)

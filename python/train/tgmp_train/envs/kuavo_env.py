@@ -124,8 +124,8 @@ class KuavoEnv:
     def _init_geometry(self) -> None:
         """The tgmp objects: height scanner, observation path, expert-state builder."""
         cfg = self.cfg
-        self.kinematics = tgmp.RobotModel.from_urdf(str(cfg.robot.urdf))
-        self.expert_builder = tgmp.ExpertStateBuilder(self.kinematics)
+        self.robot_spec = RobotSpec.from_urdf(cfg.robot.urdf)
+        self.expert_builder = self.robot_spec.state_builder
         self.scanner = tgmp.HeightScanner()
         weights = cfg.rewards.weights
         gait_terms = (weights.gait_contact, weights.swing_height, weights.gait_joint_ref)
@@ -141,13 +141,13 @@ class KuavoEnv:
                     "RewardConfig.gait_stride needs a gait clock: set EnvConfig.gait_period_steps"
                 )
             stance = cfg.rewards.stance_fraction * cfg.gait_period_steps * self.dt
-            self.gait_stride_rate = gait_stride_rate(self.kinematics, np.asarray(cfg.robot.q0), stance)
+            self.gait_stride_rate = gait_stride_rate(self.robot_spec, np.asarray(cfg.robot.q0), stance)
         self._terrain_floor = self.grid.terrain.bounds[0][2]
         self._foot = tgmp.FootGeometry.kuavo()
         ri = cfg.reference_init
         self.reference: ReferenceFrames | None = None
         if ri.fraction > 0.0 and not self.evaluation:
-            self.reference = ReferenceFrames.load(ri, RobotSpec.from_urdf(cfg.robot.urdf))
+            self.reference = ReferenceFrames.load(ri, self.robot_spec)
 
     def _init_buffers(self) -> None:
         n, cfg, dev = self.num_envs, self.cfg, self.sim_device

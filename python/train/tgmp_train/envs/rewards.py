@@ -19,6 +19,7 @@ import numpy as np
 import tgmp
 import torch
 
+from tgmp_train.data.robot import RobotSpec
 from tgmp_train.envs.config import RewardConfig
 from tgmp_train.envs.geometry import host, to_device
 
@@ -274,18 +275,16 @@ LEG_STRIDE[[2, 4, 8, 10]] = [-1.0, 1.0, -1.0, 1.0]
 STRIDE_LINKS = ("leg_l3_link", "leg_l5_link")
 
 
-def gait_stride_rate(kinematics: tgmp.RobotModel, q0: np.ndarray, stance_seconds: float) -> float:
+def gait_stride_rate(robot: RobotSpec, q0: np.ndarray, stance_seconds: float) -> float:
     """`StepState.gait_stride_rate` for a robot: half a stance duration over the leg length,
-    s/m, the leg length the distance from the hip pitch axis to the ankle pitch axis at the pose
-    q0 (tgmp forward kinematics of the URDF; q0 the policy joints, any joints after them at 0).
+    s/m, the leg length the distance from the hip pitch axis to the ankle pitch axis at the
+    policy-joint pose q0 (tgmp forward kinematics of the URDF, the other joints at 0).
 
     A stance foot that stays on the ground while the base moves at v passes under the hip from
     v * stance_seconds / 2 in front to as far behind, which is hip pitch asin(v * rate) either
     side of q0."""
-    q = np.zeros(kinematics.dof)
-    q[: len(q0)] = q0
-    pose = kinematics.forward_kinematics(q)[0]
-    hip, ankle = (pose[kinematics.link_index(name), :3] for name in STRIDE_LINKS)
+    pose = robot.model.forward_kinematics(robot.full_configuration(np.asarray(q0)[None]))[0]
+    hip, ankle = (pose[robot.model.link_index(name), :3] for name in STRIDE_LINKS)
     return 0.5 * stance_seconds / float(np.linalg.norm(ankle - hip))
 
 
