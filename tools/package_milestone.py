@@ -20,9 +20,8 @@ import lzma
 import math
 from pathlib import Path
 
-import torch
-from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-from tgmp_train.runners.on_policy import latest_checkpoint
+from tgmp_train.runners.curves import read_scalars
+from tgmp_train.runners.on_policy import latest_checkpoint, load_checkpoint
 
 #: Largest committed milestone, bytes.
 MAX_BYTES = 30 * 1024 * 1024
@@ -33,15 +32,13 @@ def checkpoint_manifest(run_dir: Path, checkpoint: Path) -> dict:
     manifest = json.loads((run_dir / "manifest.json").read_text())
     if manifest.get("checkpoint") == checkpoint.name:
         return manifest
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    state = load_checkpoint(checkpoint)
     step = int(state["env_steps"])
-    events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
-    events.Reload()
     metrics = {}
-    for tag in events.Tags()["scalars"]:
-        at_step = [e.value for e in events.Scalars(tag) if e.step == step]
-        if at_step and math.isfinite(at_step[-1]):
-            metrics[tag] = at_step[-1]
+    for tag, (steps, values) in read_scalars(run_dir).items():
+        at_step = values[steps == step]
+        if at_step.size and math.isfinite(at_step[-1]):
+            metrics[tag] = float(at_step[-1])
     if not metrics:
         raise SystemExit(f"{run_dir}: no TensorBoard scalars at env step {step} of {checkpoint.name}")
     manifest.update(

@@ -6,8 +6,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
-from tgmp_train.runners.curves import CurvesConfig, figure, plot
+from tgmp_train.runners.curves import CurvesConfig, figure, plot, read_scalars
 from torch.utils.tensorboard import SummaryWriter
 
 
@@ -34,6 +35,18 @@ def test_a_run_keeps_its_colour_where_an_earlier_run_lacks_the_tag(tmp_path: Pat
     cfg.output = tmp_path / "curves.png"
     plot(cfg)
     assert cfg.output.stat().st_size > 0
+
+
+def test_read_scalars_reads_the_named_tags_present_or_every_tag(tmp_path: Path) -> None:
+    run = write_run(tmp_path / "a", {"episode/length": 1.0, "reward/total": 2.0})
+    named = read_scalars(run, ("reward/total", "reward/missing"))
+    assert list(named) == ["reward/total"]
+    steps, values = named["reward/total"]
+    np.testing.assert_array_equal(steps, np.arange(10) * 100)
+    np.testing.assert_allclose(values, 2.0 + np.arange(10))
+    every = read_scalars(run)
+    assert sorted(every) == ["episode/length", "reward/total"]
+    np.testing.assert_allclose(every["episode/length"][1], 1.0 + np.arange(10))
 
 
 def write_manifest(run: Path, weights: dict[str, float]) -> None:

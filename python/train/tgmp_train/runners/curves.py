@@ -98,12 +98,14 @@ def per_weight(run_dir: Path, scalars: dict[str, tuple[np.ndarray, np.ndarray]])
     return divided
 
 
-def read_scalars(run_dir: Path, tags: tuple[str, ...]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def read_scalars(
+    run_dir: Path, tags: tuple[str, ...] | None = None
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Reads scalars from TensorBoard events.
 
     Args:
         run_dir: The run directory.
-        tags: Scalar names.
+        tags: Scalar names; None reads every scalar of the run.
 
     Returns:
         For each tag present: (steps, values), shape (K,) each.
@@ -112,9 +114,9 @@ def read_scalars(run_dir: Path, tags: tuple[str, ...]) -> dict[str, tuple[np.nda
 
     events = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
     events.Reload()
-    present = set(events.Tags()["scalars"])
+    present = events.Tags()["scalars"]
     out = {}
-    for tag in tags:
+    for tag in present if tags is None else tags:
         if tag in present:
             scalars = events.Scalars(tag)
             out[tag] = (np.array([s.step for s in scalars]), np.array([s.value for s in scalars]))
