@@ -69,7 +69,9 @@ class CommandGenerator:
         masks = (names == "forward", names == "backward", names == "turn_left", names == "turn_right", stand)
         forward, backward, left, right, stand = (to_device(x, self.device) for x in masks)
         zero = torch.zeros_like(vx)
-        flat_vx = torch.where(forward, vx * vx_max, torch.where(backward, vx * vx_min, 0.5 * vx * vx_max))
+        turn_lo, turn_hi = cfg.turn_lin_vel_x
+        turn_vx = turn_lo + vx * (turn_hi - turn_lo)
+        flat_vx = torch.where(forward, vx * vx_max, torch.where(backward, vx * vx_min, turn_vx))
         flat_vy = torch.where(forward | backward, vy, zero)
         flat_wz = torch.where(left, wz * cfg.ang_vel_z[1], torch.where(right, wz * cfg.ang_vel_z[0], zero))
         self.commands[ids, 0] = torch.where(traversal, speed, torch.where(stand, zero, flat_vx))

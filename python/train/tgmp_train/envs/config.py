@@ -186,6 +186,10 @@ class TerrainConfig:
     """Nominal ground friction coefficient (overridden per robot by domain randomisation)."""
 
 
+#: The command modes of flat tiles (`CommandConfig.flat_modes`).
+FLAT_MODES = ("forward", "backward", "turn_left", "turn_right")
+
+
 @dataclass
 class CommandConfig:
     """Velocity commands c_t = [v_x, v_y, w_z], sampled per robot in the base frame."""
@@ -198,14 +202,44 @@ class CommandConfig:
     """Range of the yaw-rate command, rad/s."""
     traverse_speed: tuple[float, float] = (0.4, 0.8)
     """Forward speed on traversal tiles (all but flat), m/s: the robot walks across the obstacle."""
-    flat_modes: tuple[str, ...] = ("forward", "backward", "turn_left", "turn_right")
-    """Command modes on flat tiles (the paper's flat-ground settings); one is drawn per robot."""
+    flat_modes: tuple[str, ...] = FLAT_MODES
+    """Command modes on flat tiles (the paper's flat-ground settings), each one of `FLAT_MODES`;
+    one entry is drawn per robot, uniformly, so a mode named twice is drawn twice as often.
+    Forward draws v_x from [0, lin_vel_x[1]] and backward from [lin_vel_x[0], 0], each with a
+    lateral v_y from `lin_vel_y`; a turn draws w_z from [0, ang_vel_z[1]] (left) or
+    [ang_vel_z[0], 0] (right) with v_x from `turn_lin_vel_x`."""
+    turn_lin_vel_x: tuple[float, float] = (0.0, 0.5)
+    """Range of the forward velocity command of a turn on a flat tile, m/s ((0, 0): turns on the
+    spot, as the evaluation's turn commands)."""
     heading_gain: float = 1.0
     """Yaw-rate command per radian of heading error on traversal tiles, 1/s (holds the tile heading)."""
     resample_time: float = 10.0
     """Seconds between command resamplings on flat tiles."""
     standing_fraction: float = 0.0
     """Fraction of flat-tile commands that are zero (stand still)."""
+
+    def __post_init__(self) -> None:
+        self.flat_modes = tuple(self.flat_modes)
+        unknown = sorted(set(self.flat_modes) - set(FLAT_MODES))
+        if not self.flat_modes or unknown:
+            raise ValueError(
+                f"CommandConfig.flat_modes must name modes of {FLAT_MODES}, got {self.flat_modes!r}"
+            )
+        for name in ("lin_vel_x", "lin_vel_y", "ang_vel_z", "traverse_speed", "turn_lin_vel_x"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"CommandConfig.{name} must be a range [low, high], got {(lo, hi)}")
+            setattr(self, name, (float(lo), float(hi)))
+        for name in ("lin_vel_x", "ang_vel_z"):
+            lo, hi = getattr(self, name)
+            if not lo <= 0.0 <= hi:
+                raise ValueError(f"CommandConfig.{name} must contain 0, got {(lo, hi)}")
+        if not 0.0 <= self.standing_fraction <= 1.0:
+            raise ValueError(
+                f"CommandConfig.standing_fraction must lie in [0, 1], got {self.standing_fraction}"
+            )
+        if not self.resample_time > 0.0:
+            raise ValueError(f"CommandConfig.resample_time must be > 0 s, got {self.resample_time}")
 
 
 @dataclass
