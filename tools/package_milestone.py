@@ -4,7 +4,8 @@
 
 Writes ``model_<iteration>.pt.xz`` (xz-compressed; `tgmp-train --runner.resume models/<name>`,
 `tgmp_train.eval.walking` and `tgmp-train export` read it as it is) and its ``manifest.json``,
-replacing an older milestone of the same name. Refuses a result over 30 MB.
+replacing an older milestone of the same name. Refuses a result over 30 MB, leaving an older
+milestone in place.
 
 The run's ``manifest.json`` describes its newest checkpoint. An older one (``--checkpoint``, when
 evaluation picked it) gets the run's manifest with its own counters (iteration, env steps, wall
@@ -62,15 +63,19 @@ def main() -> None:
         raise SystemExit(f"{args.run_dir}: no checkpoint {args.checkpoint or 'model_<iteration>.pt'}")
     manifest = checkpoint_manifest(args.run_dir, checkpoint)
     args.output.mkdir(parents=True, exist_ok=True)
+    target = args.output / f"{checkpoint.name}.xz"
+    partial = target.with_name(target.name + ".part")
+    with lzma.open(partial, "wb", preset=9) as f:
+        f.write(checkpoint.read_bytes())
+    size = partial.stat().st_size
+    if size > MAX_BYTES:
+        partial.unlink()
+        raise SystemExit(
+            f"{target}: {size} bytes, over the {MAX_BYTES} byte limit; {args.output} left as it was"
+        )
     for old in args.output.glob("model_*.pt.xz"):
         old.unlink()
-    target = args.output / f"{checkpoint.name}.xz"
-    with lzma.open(target, "wb", preset=9) as f:
-        f.write(checkpoint.read_bytes())
-    size = target.stat().st_size
-    if size > MAX_BYTES:
-        target.unlink()
-        raise SystemExit(f"{target}: {size} bytes, over the {MAX_BYTES} byte limit")
+    partial.replace(target)
     (args.output / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     print(
         f"{target} ({target.stat().st_size / 1e6:.1f} MB), iteration {manifest['iteration']}, "

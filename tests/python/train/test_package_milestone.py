@@ -3,6 +3,7 @@ compressed, with a manifest that describes that checkpoint."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import lzma
 import subprocess
@@ -71,6 +72,24 @@ def test_an_older_checkpoint_gets_its_own_counters_and_metrics(run_dir: Path, tm
     (value,) = [e.value for e in events.Scalars(tag) if e.step == state["env_steps"]]
     assert manifest["metrics"][tag] == pytest.approx(value)
     assert manifest["metrics"][tag] != newest["metrics"][tag]
+
+
+def test_a_result_over_the_limit_is_refused_and_the_older_milestone_kept(
+    run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec = importlib.util.spec_from_file_location("package_milestone", TOOL)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    out = tmp_path / "milestone"
+    out.mkdir()
+    (out / "model_9.pt.xz").write_bytes(b"an older milestone of the same name")
+    (out / "manifest.json").write_text("{}")
+    monkeypatch.setattr(tool, "MAX_BYTES", 100)
+    monkeypatch.setattr(sys, "argv", ["package_milestone.py", str(run_dir), str(out)])
+    with pytest.raises(SystemExit, match="over the 100 byte limit"):
+        tool.main()
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "model_9.pt.xz"]
+    assert (out / "model_9.pt.xz").read_bytes() == b"an older milestone of the same name"
 
 
 def test_a_missing_checkpoint_is_refused_naming_it(run_dir: Path, tmp_path: Path) -> None:
