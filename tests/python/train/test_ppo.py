@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import tgmp
 import torch
 from tgmp_train.algorithms.amp import AMPConfig
 from tgmp_train.algorithms.checks import NonFiniteError, check_finite
-from tgmp_train.algorithms.ppo import PPO, PPOConfig, gaussian_kl
+from tgmp_train.algorithms.ppo import PPO, PPOConfig, gaussian_kl, mirror_augment
+from tgmp_train.algorithms.symmetry import kuavo_mirrors
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM, SCAN_SHAPE
 from tgmp_train.storage.rollout import RolloutStorage
@@ -93,6 +95,45 @@ def test_adaptive_learning_rate_follows_the_kl() -> None:
     assert ppo.learning_rate == pytest.approx(1e-3 * 1.5)
     ppo._adapt_learning_rate(0.01)
     assert ppo.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * 1.5)
+
+
+def test_a_symmetric_update_measures_the_kl_on_the_rollout_rows() -> None:
+    """One mini-batch, one epoch: the KL is taken before the only step, so on the rollout's rows it
+    is 0; the mirrored rows of an asymmetric policy carry its symmetry gap, which the adaptive
+    schedule must not read as a step."""
+    torch.manual_seed(0)
+    gen = torch.Generator().manual_seed(0)
+    priv = tgmp.PRIVILEGED_DIM
+    dims = (PROPRIO_DIM, SCAN_SHAPE, priv, NUM_ACTIONS)
+    ac = ActorCritic(*dims, actor_hidden_dims=(32,), critic_hidden_dims=(32,))
+    with torch.no_grad():  # an asymmetric policy: random weights everywhere, the output layer too
+        for p in ac.actor.parameters():
+            p.add_(0.3 * torch.randn(p.shape, generator=gen))
+    ppo = PPO(ac, PPOConfig(num_mini_batches=1, num_learning_epochs=1, symmetry=True), gen, kuavo_mirrors())
+    steps, n = 2, 16
+    storage = RolloutStorage(steps, n, PROPRIO_DIM, SCAN_DIM, priv, 64, NUM_ACTIONS)
+    for _ in range(steps):
+        proprio, scan = torch.randn(n, PROPRIO_DIM, generator=gen), torch.randn(n, SCAN_DIM, generator=gen)
+        privileged = torch.randn(n, priv, generator=gen)
+        with torch.no_grad():
+            dist = ac.distribution(proprio, scan, privileged)
+            actions = dist.sample()
+            values = ac.evaluate(proprio, scan, privileged)
+        z = torch.zeros(n, 64)
+        storage.add(
+            proprio=proprio, height_scan=scan, privileged=privileged, expert_state=z, next_expert_state=z,
+            actions=actions, mean=dist.mean, std=dist.stddev, log_probs=dist.log_prob(actions).sum(-1),
+            values=values, rewards=torch.randn(n, generator=gen), dones=torch.zeros(n, dtype=torch.bool),
+        )  # fmt: skip
+    storage.compute_returns(torch.zeros(n), 0.99, 0.95)
+    batch = next(storage.mini_batches(1, 1, torch.Generator().manual_seed(1)))
+    mirrored = mirror_augment(batch, ppo._torch_mirrors)
+    with torch.no_grad():
+        _, kl = ppo.losses(mirrored)
+    gap = kl[batch.actions.shape[0] :].mean().item()
+    assert gap > 1e-3, "the constructed policy should be visibly asymmetric"
+    stats = ppo.update(storage)
+    assert stats["policy/kl"] == pytest.approx(0.0, abs=1e-6)
 
 
 def _best(proprio: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

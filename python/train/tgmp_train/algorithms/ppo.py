@@ -169,8 +169,8 @@ class PPO:
 
         Returns:
             Means over the mini-batches: ``loss/surrogate``, ``loss/value``, ``loss/entropy``,
-            ``policy/kl``, ``policy/learning_rate``, ``policy/std``, and the discriminator's
-            ``disc/*`` statistics when ``amp`` is given.
+            ``policy/kl`` (on the rollout's rows, not their mirror images), ``policy/learning_rate``,
+            ``policy/std``, and the discriminator's ``disc/*`` statistics when ``amp`` is given.
 
         Raises:
             NonFiniteError: A loss term or a gradient is NaN or inf (names which).
@@ -179,12 +179,17 @@ class PPO:
         sums: dict[str, float] = {}
         count = 0
         for batch in storage.mini_batches(cfg.num_mini_batches, cfg.num_learning_epochs, self.generator):
+            rows = batch.actions.shape[0]
             if self._torch_mirrors:
                 batch = mirror_augment(batch, self._torch_mirrors)
             terms, kl = self.losses(batch)
             for name, value in terms.items():
                 check_finite(f"PPO loss term '{name}'", value)
-            mean_kl = distributed.mean(float(kl.mean()), kl.device)
+            # The KL of the rollout policy and the current one, on the rollout's own rows: a
+            # mirrored row's "old" distribution is the mirror of the rollout policy's, which the
+            # policy matches only as far as it is symmetric, so its KL would add that gap to every
+            # step (rsl_rl's symmetry augmentation measures the KL on the original rows too).
+            mean_kl = distributed.mean(float(kl[:rows].mean()), kl.device)
             if cfg.schedule == "adaptive":
                 self._adapt_learning_rate(mean_kl)
             loss = (
