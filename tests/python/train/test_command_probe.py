@@ -27,8 +27,30 @@ def test_a_standing_robot_answers_no_command() -> None:
     cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(0.0, -0.3, 0.5), trials=2, duration=3.0)
     result = sweep(cfg, lambda proprio, scan: torch.zeros(proprio.shape[0], 26), _env())
     assert set(result) == {0.0, -0.3, 0.5}
-    for vx, up in result.values():
-        assert up == 1.0 and abs(vx) < 0.05
+    for vx, up, limited in result.values():
+        assert up == 1.0 and abs(vx) < 0.05 and limited == 0.0
+
+
+@pytest.mark.parametrize(("action", "limited"), [(4.0, False), (5.5, True)])
+def test_a_leg_joint_pushed_past_its_stop_counts_as_torque_limited(action: float, limited: bool) -> None:
+    """The left hip yaw's target driven past its stop (0.785 rad; stiff legs: kp 200, limit 100 Nm),
+    ramped over a second: at 4 units (target 1.0 rad) the PD law asks 200 x 0.215 = 43 Nm at the
+    stop, within the limit; at 5.5 (target 1.375 rad) 118 Nm, which the limit clips, on every step
+    after the settling time."""
+    env = _env()
+    env.termination.joint_limit_margin = 0.5  # the joint rests on its stop
+    calls = [0]
+
+    def twist(proprio: torch.Tensor, scan: torch.Tensor) -> torch.Tensor:
+        calls[0] += 1
+        a = torch.zeros(proprio.shape[0], 26)
+        a[:, 1] = action * min(1.0, calls[0] / 50)
+        return a
+
+    cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(0.0,), trials=2, duration=3.0)
+    _, up, share = sweep(cfg, twist, env)[0.0]
+    assert up == 1.0
+    assert share == (pytest.approx(1.0) if limited else 0.0)
 
 
 def test_the_shown_half_sees_its_command_and_a_blind_policy_scores_both_halves_alike() -> None:

@@ -4,7 +4,9 @@ Two probes on the robots of `tgmp_train.eval.walking` (the run's environment, fl
 every robot at rest at q0 facing +x):
 
 - **sweep**: the mean forward velocity (after the settling time) on each of a list of held forward
-  commands: the policy's command-to-speed response;
+  commands: the policy's command-to-speed response, with the share of the policy steps (after the
+  settling time) that end with a leg joint at its torque limit (whether the gains and limits, not
+  the policy, bound the answer);
 - **counterfactual**: half the robots are commanded `command`, the other half are commanded the
   same but their policy input shows `seen` instead; every reward term is summed over the trial for
   both halves. A half that shows `seen` and collects more reward than the honest half means the
@@ -58,6 +60,11 @@ class ProbeConfig:
     """Physics threads."""
 
 
+#: A joint counts as at its torque limit from this share of the limit on (the PD law's clip holds
+#: it exactly there).
+LIMIT_SHARE = 0.999
+
+
 def probe_env(cfg: ProbeConfig, num_envs: int, env: EnvConfig | None) -> KuavoEnv:
     """The walking evaluation's environment (`walking.env_config`) with `num_envs` robots; `env`
     replaces the run's environment when given."""
@@ -83,13 +90,14 @@ def _run(
     shown: np.ndarray,
     env_cfg: EnvConfig | None,
     noise_std: torch.Tensor | None,
-) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
     """Runs robots commanded `commanded` whose policy input shows `shown` (forward, m/s), with
     Gaussian action noise of `noise_std` when given.
 
     Returns:
-        Whether each robot stayed up, its mean forward velocity after the settling time, and each
-        reward term summed over the trial per robot.
+        Whether each robot stayed up, its mean forward velocity after the settling time, the share
+        of its policy steps after the settling time whose last physics step had a leg joint's
+        torque at the joint's limit, and each reward term summed over the trial per robot.
     """
     n = commanded.size
     env = probe_env(cfg, n, env_cfg)
@@ -105,6 +113,8 @@ def _run(
     settle = int(round(walking.WalkingEvalConfig.settle / env.dt))
     alive = np.ones(n, dtype=bool)
     vx = np.zeros(n)
+    limited = np.zeros(n)
+    leg_limits = torch.as_tensor(env.layout.effort_limits[:12], device=env.sim_device)
     for k in range(steps):
         proprio = obs.proprio.clone()
         proprio[:, index] = shown_input.to(proprio.dtype)
@@ -117,9 +127,11 @@ def _run(
         alive &= ~terminated.cpu().numpy()
         if k >= settle:
             vx += env.base_lin_vel[:, 0].cpu().numpy() / (steps - settle)
+            at_limit = torch.any(env.tau[:, :12].abs() >= LIMIT_SHARE * leg_limits, dim=1)
+            limited += at_limit.cpu().numpy() / (steps - settle)
     sums = {name: v.cpu().numpy().copy() for name, v in env.episode_sums.items()}
     env.close()
-    return alive, vx, sums
+    return alive, vx, limited, sums
 
 
 def sweep(
@@ -128,15 +140,17 @@ def sweep(
     env: EnvConfig | None = None,
     noise_std: torch.Tensor | None = None,
 ) -> dict[float, tuple]:
-    """Mean forward velocity and survival per held forward command of `cfg.sweep` (with action
-    noise of `noise_std` when given)."""
+    """Per held forward command of `cfg.sweep` (with action noise of `noise_std` when given): the
+    mean forward velocity and the share of policy steps with a leg joint at its torque limit, both
+    over the robots that stayed up (NaN when none did), and the share that stayed up."""
     commands = np.repeat(np.asarray(cfg.sweep, dtype=np.float64), cfg.trials)
-    alive, vx, _ = _run(cfg, policy, commands, commands, env, noise_std)
+    alive, vx, limited, _ = _run(cfg, policy, commands, commands, env, noise_std)
     out = {}
     for i, c in enumerate(cfg.sweep):
         ids = slice(i * cfg.trials, (i + 1) * cfg.trials)
         up = alive[ids]
-        out[c] = (float(vx[ids][up].mean()) if up.any() else float("nan"), float(up.mean()))
+        vx_up, limited_up = (float(x[ids][up].mean()) if up.any() else float("nan") for x in (vx, limited))
+        out[c] = (vx_up, float(up.mean()), limited_up)
     return out
 
 
@@ -153,7 +167,7 @@ def counterfactual(
     commanded = np.full(2 * cfg.trials, cfg.command)
     shown = commanded.copy()
     shown[cfg.trials :] = cfg.seen
-    alive, vx, sums = _run(cfg, policy, commanded, shown, env, noise_std)
+    alive, vx, _, sums = _run(cfg, policy, commanded, shown, env, noise_std)
     halves = (slice(0, cfg.trials), slice(cfg.trials, None))
     out: dict[str, tuple[float, float]] = {}
 
@@ -175,9 +189,9 @@ def main() -> None:
     noise_std = checkpoint_noise(cfg.policy) if cfg.noise else None
     what = "training policy (with its action noise)" if cfg.noise else "mean action"
     if cfg.sweep:
-        print(f"sweep, {what}: forward command -> mean v_x, up")
-        for c, (vx, up) in sweep(cfg, policy, noise_std=noise_std).items():
-            print(f"  {c:+.2f} m/s -> {vx:+.3f} m/s, up {up:.0%}")
+        print(f"sweep, {what}: forward command -> mean v_x, up, steps with a leg joint at its torque limit")
+        for c, (vx, up, limited) in sweep(cfg, policy, noise_std=noise_std).items():
+            print(f"  {c:+.2f} m/s -> {vx:+.3f} m/s, up {up:.0%}, torque-limited {limited:.1%}")
     if cfg.seen is not None:
         print(
             f"counterfactual, {what}: commanded {cfg.command:+.2f}, "
