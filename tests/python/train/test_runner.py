@@ -130,6 +130,28 @@ def test_checkpoint_resume_restores_networks_and_iteration(tmp_path: Path) -> No
     assert resumed.iteration == 3 and (tmp_path / "b" / "run" / "model_3.pt").exists()
 
 
+def test_a_fixed_schedule_resumes_at_its_own_learning_rate(tmp_path: Path) -> None:
+    """The adaptive schedule's rate is carried by the checkpoint; a run resumed on a fixed
+    schedule trains at the rate its config names, whatever the checkpoint's was."""
+    runner = _runner(tmp_path)
+    runner.ppo.learning_rate = 4.5e-4  # where an adaptive schedule might have left it
+    runner.learn(2)
+    saved = runner.ppo.learning_rate
+    checkpoint = tmp_path / "run" / "model_2.pt"
+    adaptive = _runner(tmp_path / "a", resume=checkpoint)
+    assert adaptive.ppo.learning_rate == saved
+    env = LinearTrackingEnv(num_envs=8, max_episode_length=20)
+    fixed_ppo = dataclasses.replace(SMALL_PPO, schedule="fixed", learning_rate=3e-5)
+    cfg = RunnerConfig(log_dir=tmp_path / "f" / "run", save_interval=2, progress=False, resume=checkpoint)
+    disc = Discriminator(hidden_dims=SMALL_AMP.hidden_dims, conditioned=True, scan_embed_dim=8)
+    amp = AMP(disc, DecoderExpertSource(_prior(), torch.Generator().manual_seed(0)), SMALL_AMP)
+    fixed = OnPolicyRunner(env, SMALL_POLICY, fixed_ppo, RewardGroupWeights(), cfg, amp)
+    assert saved != 3e-5 and fixed.ppo.learning_rate == 3e-5
+    stats = fixed.learn(1)[-1]
+    assert stats["policy/learning_rate"] == 3e-5
+    assert all(group["lr"] == 3e-5 for group in fixed.ppo.optimizer.param_groups)
+
+
 def test_a_noise_cap_lowers_a_resumed_runs_noise_and_holds_it(tmp_path: Path) -> None:
     runner = _runner(tmp_path)
     runner.learn(2)

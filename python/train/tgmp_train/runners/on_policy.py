@@ -682,7 +682,10 @@ class OnPolicyRunner:
             )
         self.actor_critic.load_state_dict(state["actor_critic"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
-        self.ppo.learning_rate = float(state["learning_rate"])
+        # The adaptive schedule's rate is state and continues; a fixed schedule's is the config's
+        # (a run switched to `--ppo.schedule fixed --ppo.learning-rate X` trains at X).
+        if self.ppo.config.schedule == "adaptive":
+            self.ppo.learning_rate = float(state["learning_rate"])
         for group in self.ppo.optimizer.param_groups:
             group["lr"] = self.ppo.learning_rate
         self.iteration = int(state["iteration"])
