@@ -37,6 +37,8 @@ resume() {
   paused=()
 }
 trap resume EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM  # both through the EXIT trap: the arms run again
 
 while true; do
   todo=()
