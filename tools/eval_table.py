@@ -6,22 +6,27 @@ Columns: forward (mean v_x on 0.5 m/s, mean |v_y|), backward (mean v_x on -0.3 m
 20 s), the turns' mean |w_z - cmd| (left, right), the stand's drift in 10 s and single-support
 share, the lowest share up over the commands, and whether every command passed. A row is named
 by its file (``eval_`` and ``.json`` dropped); a figure of a command no trial survived (null in
-the file) is shown as "-".
+the file) is shown as "-". The commands and their figures are the evaluation's own
+(`tgmp_train.eval.walking`), so this runs in the environment tgmp-train is installed in.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 
+from tgmp_train.eval.walking import COMMANDS, CommandResult
+
 HEADER = (
-    "| evaluation | forward 0.5: v_x, abs(v_y) | backward -0.3: v_x, up | turns: abs(w_z - cmd) left, right "
+    f"| evaluation | forward {COMMANDS['forward'][0]:g}: v_x, abs(v_y) "
+    f"| backward {COMMANDS['backward'][0]:g}: v_x, up | turns: abs(w_z - cmd) left, right "
     "| stand: drift, single support | lowest up | passed |\n|---|---|---|---|---|---|---|"
 )
-COMMANDS = ("forward", "backward", "turn_left", "turn_right", "stand")
-FIELDS = ("lin_vel_x", "lin_vel_y", "yaw_rate_error", "drift", "single_support", "survival")
+#: Every figure eval-walking writes per command.
+FIELDS = tuple(field.name for field in dataclasses.fields(CommandResult))
 
 
 class EvalFileError(ValueError):
@@ -49,7 +54,8 @@ def row(path: Path) -> str:
             value = entry.get(field, "missing")
             if not (isinstance(value, (int, float)) or (value is None and field != "survival")):
                 raise EvalFileError(f"{path}: the {name!r} command has no number {field!r}")
-    fwd, bwd, left, right, stand = (commands[name] for name in COMMANDS)
+    fwd, bwd, stand = commands["forward"], commands["backward"], commands["stand"]
+    left, right = commands["turn_left"], commands["turn_right"]
     label = path.name.removeprefix("eval_").removesuffix(".json")
     lowest = min(commands[name]["survival"] for name in COMMANDS)
     return (

@@ -9,8 +9,9 @@
 # (SIGSTOP) so the evaluation gets the cores, `tgmp-train eval-walking` writes
 # OUT/eval_NAME_<N>.json (64 trials per command unless TRIALS says otherwise), and the runs are
 # resumed (SIGCONT, also when this script is interrupted). One line per evaluation goes to
-# OUT/summary.md (tools/eval_table.py); a failed evaluation leaves its log and a .failed marker
-# and is not retried. Runs until killed; ONCE=1 evaluates what is there and exits.
+# OUT/summary.md (tools/eval_table.py, run by PYTHON: an interpreter of the environment
+# tgmp-train is installed in, default python3); a failed evaluation leaves its log and a .failed
+# marker and is not retried. Runs until killed; ONCE=1 evaluates what is there and exits.
 set -euo pipefail
 if (( $# < 2 )); then
   echo "usage: $0 OUT NAME [NAME...]" >&2
@@ -68,7 +69,8 @@ while true; do
       json="$out/eval_${name}_$n.json"
       if $train eval-walking --policy "$root/$name/model_$n.pt" --trials "$trials" \
           --output "$json" >"$out/eval_${name}_$n.log" 2>&1; then
-        "$python" "$here/eval_table.py" --no-header "$json" >>"$out/summary.md"
+        "$python" "$here/eval_table.py" --no-header "$json" >>"$out/summary.md" ||
+          echo "no summary row for $json (is PYTHON=$python the environment of $train?)" >&2
       else
         echo "evaluation of $name model_$n failed: see $out/eval_${name}_$n.log" >&2
         touch "$out/eval_${name}_$n.failed"  # not retried

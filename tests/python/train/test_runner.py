@@ -62,13 +62,17 @@ def _prior() -> CVAEPrior:
 
 
 def _runner(
-    tmp_path: Path, env: VecEnv | None = None, policy: PolicyConfig = SMALL_POLICY, **kwargs
+    tmp_path: Path,
+    env: VecEnv | None = None,
+    policy: PolicyConfig = SMALL_POLICY,
+    ppo: PPOConfig = SMALL_PPO,
+    **kwargs,
 ) -> OnPolicyRunner:
     env = env or LinearTrackingEnv(num_envs=8, max_episode_length=20)
     disc = Discriminator(hidden_dims=SMALL_AMP.hidden_dims, conditioned=True, scan_embed_dim=8)
     amp = AMP(disc, DecoderExpertSource(_prior(), torch.Generator().manual_seed(0)), SMALL_AMP)
     cfg = RunnerConfig(log_dir=tmp_path / "run", save_interval=2, progress=False, **kwargs)
-    return OnPolicyRunner(env, policy, SMALL_PPO, RewardGroupWeights(), cfg, amp)
+    return OnPolicyRunner(env, policy, ppo, RewardGroupWeights(), cfg, amp)
 
 
 def test_the_test_env_and_the_prior_satisfy_the_protocols() -> None:
@@ -140,12 +144,8 @@ def test_a_fixed_schedule_resumes_at_its_own_learning_rate(tmp_path: Path) -> No
     checkpoint = tmp_path / "run" / "model_2.pt"
     adaptive = _runner(tmp_path / "a", resume=checkpoint)
     assert adaptive.ppo.learning_rate == saved
-    env = LinearTrackingEnv(num_envs=8, max_episode_length=20)
     fixed_ppo = dataclasses.replace(SMALL_PPO, schedule="fixed", learning_rate=3e-5)
-    cfg = RunnerConfig(log_dir=tmp_path / "f" / "run", save_interval=2, progress=False, resume=checkpoint)
-    disc = Discriminator(hidden_dims=SMALL_AMP.hidden_dims, conditioned=True, scan_embed_dim=8)
-    amp = AMP(disc, DecoderExpertSource(_prior(), torch.Generator().manual_seed(0)), SMALL_AMP)
-    fixed = OnPolicyRunner(env, SMALL_POLICY, fixed_ppo, RewardGroupWeights(), cfg, amp)
+    fixed = _runner(tmp_path / "f", ppo=fixed_ppo, resume=checkpoint)
     assert saved != 3e-5 and fixed.ppo.learning_rate == 3e-5
     stats = fixed.learn(1)[-1]
     assert stats["policy/learning_rate"] == 3e-5
