@@ -132,3 +132,93 @@ def test_an_assisted_evaluation_records_its_level_and_gives_no_milestone_verdict
         assert line in capsys.readouterr().out
         payload = json.loads(output.read_text())
         assert payload["passed"] is verdict and payload["assist_level"] == level
+
+
+def _privileged_checkpoint(path: Path) -> torch.nn.Module:
+    """A privileged expert's checkpoint (tiny actor) whose privileged normaliser has seen data."""
+    from tgmp_train.envs.observations import PRIVILEGED_DIM
+    from tgmp_train.modules.actor_critic import ActorCritic
+    from tgmp_train.runners.on_policy import CHECKPOINT_LAYOUT
+    from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE
+
+    torch.manual_seed(3)
+    model = ActorCritic(
+        PROPRIO_DIM,
+        SCAN_SHAPE,
+        PRIVILEGED_DIM,
+        NUM_ACTIONS,
+        actor_privileged=True,
+        actor_hidden_dims=(16,),
+        critic_hidden_dims=(8,),
+    )
+    model.update_normalization(5.0 + 3.0 * torch.randn(256, PRIVILEGED_DIM))
+    state = {
+        "actor_critic": model.state_dict(),
+        "num_privileged_obs": PRIVILEGED_DIM,
+        "actor_privileged": True,
+    }
+    torch.save(state | {"layout": CHECKPOINT_LAYOUT}, path)
+    return model
+
+
+def test_a_privileged_expert_loads_only_when_asked_and_acts_on_the_privileged_observations(
+    tmp_path: Path,
+) -> None:
+    from tgmp_train.eval.errors import PolicySourceError
+    from tgmp_train.eval.policies import PrivilegedPolicy, load_policy
+
+    checkpoint = tmp_path / "model_5.pt"
+    model = _privileged_checkpoint(checkpoint)
+    with pytest.raises(PolicySourceError, match="privileged=True"):
+        load_policy(checkpoint)
+    policy = load_policy(checkpoint, privileged=True)
+    assert isinstance(policy, PrivilegedPolicy)
+    proprio, scan = torch.randn(6, 425), torch.randn(6, 63)
+    privileged = 5.0 + 3.0 * torch.randn(6, model.privileged_normalizer.mean.shape[0])
+    with torch.no_grad():
+        expected = model.act_inference(proprio, scan, privileged)
+    torch.testing.assert_close(policy(proprio, scan, privileged), expected)
+    # The privileged inputs are read (through the checkpoint's normaliser, not a fresh one).
+    assert not torch.allclose(policy(proprio, scan, privileged + 1.0), expected)
+
+
+def test_a_privileged_evaluation_feeds_the_environment_s_privileged_observations_and_gives_no_verdict(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tgmp_train.envs.observations import PRIVILEGED_DIM
+    from tgmp_train.eval.policies import PrivilegedPolicy
+
+    seen: list[torch.Tensor] = []
+
+    class Recording(PrivilegedPolicy):
+        def __call__(
+            self, proprio: torch.Tensor, scan: torch.Tensor, privileged: torch.Tensor
+        ) -> torch.Tensor:
+            seen.append(privileged.clone())
+            return torch.zeros(proprio.shape[0], 26)
+
+    env = EnvConfig()
+    stiffen_legs(env.robot)
+    env.domain_rand.enabled = False
+    cfg = WalkingEvalConfig(
+        policy=Path("unused.pt"),
+        trials=1,
+        duration=0.5,
+        settle=0.1,
+        stand_window=0.5,
+        env=env,
+        privileged=True,
+    )
+    evaluate(cfg, Recording(torch.nn.Identity()))
+    assert len(seen) == 25 and all(p.shape == (len(COMMANDS), PRIVILEGED_DIM) for p in seen)
+    # Standing robots: the base velocity (the first privileged term, m/s) is small but measured.
+    speeds = [float(p[:, :3].abs().max()) for p in seen]
+    assert max(speeds) < 0.5 and max(speeds) > 0.0
+
+    passing = CommandResult(1.0, 20.0, 0.0, 0.0, 0.0, 0.0, True, 0.6, 0.5)
+    monkeypatch.setattr(walking, "evaluate", lambda cfg: dict.fromkeys(COMMANDS, passing))
+    output = tmp_path / "expert.json"
+    walking.execute(WalkingEvalConfig(policy=tmp_path / "model_5.pt", privileged=True, output=output))
+    assert "not judged (--privileged" in capsys.readouterr().out
+    payload = json.loads(output.read_text())
+    assert payload["passed"] is False and payload["privileged"] is True

@@ -56,6 +56,12 @@ class EnvObs:
         """(N, 425) the exported policy's `proprio` input [O_t, c_t, g_t] (docs/specification.md s. 5)."""
         return torch.cat([self.actor, self.command, self.gait_clock], dim=1)
 
+    @property
+    def privileged(self) -> torch.Tensor:
+        """(N, PRIVILEGED_DIM) the privileged extras, the tail of `critic` (the critic's and a
+        privileged expert's actor's input besides `proprio` and the scan)."""
+        return self.critic[:, -PRIVILEGED_DIM:]
+
 
 @dataclass
 class ActorFrame:

@@ -4,6 +4,11 @@ Every policy is a :class:`PolicyFn`: ``actions = policy(proprio, height_scan)`` 
 the deterministic action that deployment would send. ONNX files run through the runtime's own inference
 (``tgmp.Policy``, tract) by default, or through onnxruntime; checkpoints written by
 ``tgmp_train.runners.on_policy.OnPolicyRunner.save`` run the actor mean in torch.
+
+A privileged expert's checkpoint (its actor also reads the privileged observations, which a robot
+does not have) loads only when asked for (``privileged=True``), as a :class:`PrivilegedPolicy`:
+``actions = policy(proprio, height_scan, privileged)``, for the experts' own evaluation and for
+diagnostics, never for deployment.
 """
 
 from __future__ import annotations
@@ -108,7 +113,30 @@ class _TorchPolicy:
         return self._actor(proprio, height_scan)
 
 
-def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
+class PrivilegedPolicy:
+    """A privileged expert's actor mean (`ActorCritic.act_inference`, its privileged normaliser
+    included) on batches: not deployable, the robot lacks its privileged inputs."""
+
+    def __init__(self, actor_critic: torch.nn.Module) -> None:
+        self._actor_critic = actor_critic
+
+    @torch.no_grad()
+    def __call__(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor
+    ) -> torch.Tensor:
+        """Actions.
+
+        Args:
+            proprio: (B, 425). height_scan: (B, 63). privileged: (B, P), as the environment's
+                ``Observations.privileged`` (SI units).
+
+        Returns:
+            Actions, shape (B, 26).
+        """
+        return self._actor_critic.act_inference(proprio, height_scan, privileged)
+
+
+def _checkpoint_policy(path: Path, device: str, privileged: bool) -> PolicyFn | PrivilegedPolicy:
     from tgmp_train.modules.actor_critic import ActorCritic
     from tgmp_train.runners.on_policy import load_checkpoint
 
@@ -119,9 +147,11 @@ def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
         raise PolicySourceError(f"{path}: not a readable torch checkpoint ({err})") from err
     if not isinstance(state, Mapping) or "actor_critic" not in state or "num_privileged_obs" not in state:
         raise PolicySourceError(f"{path}: not a checkpoint of OnPolicyRunner.save (no 'actor_critic' entry)")
-    if state.get("actor_privileged", False):
+    expert = bool(state.get("actor_privileged", False))
+    if expert and not privileged:
         raise PolicySourceError(
-            f"{path}: a privileged expert's actor needs privileged observations; evaluate deployable policies"
+            f"{path}: a privileged expert's actor needs privileged observations; evaluate deployable "
+            "policies (or load it as a privileged expert: privileged=True, eval-walking --privileged)"
         )
     weights = state["actor_critic"]
     model = ActorCritic(
@@ -129,7 +159,7 @@ def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
         SCAN_SHAPE,
         int(state["num_privileged_obs"]),
         NUM_ACTIONS,
-        actor_privileged=False,
+        actor_privileged=expert,
         actor_hidden_dims=_hidden_dims(weights, "actor.net."),
         critic_hidden_dims=_hidden_dims(weights, "critic."),
     )
@@ -137,10 +167,14 @@ def _checkpoint_policy(path: Path, device: str) -> PolicyFn:
         model.load_state_dict(weights)
     except RuntimeError as err:
         raise PolicySourceError(f"{path}: the checkpoint does not fit the actor-critic ({err})") from err
+    if expert:
+        return PrivilegedPolicy(model.to(device).eval())
     return _TorchPolicy(model.actor.to(device).eval())
 
 
-def load_policy(path: str | Path, backend: OnnxBackend = "tract", device: str = "cpu") -> PolicyFn:
+def load_policy(
+    path: str | Path, backend: OnnxBackend = "tract", device: str = "cpu", privileged: bool = False
+) -> PolicyFn | PrivilegedPolicy:
     """Loads a policy for evaluation.
 
     Args:
@@ -148,6 +182,8 @@ def load_policy(path: str | Path, backend: OnnxBackend = "tract", device: str = 
             the training runner.
         backend: ONNX inference: ``"tract"`` (the runtime's, via ``tgmp.Policy``) or ``"onnxruntime"``.
         device: Torch device of a checkpoint's actor.
+        privileged: Also accept a privileged expert's checkpoint (returned as a
+            :class:`PrivilegedPolicy`); deployable policies load as without it.
 
     Returns:
         The policy.
@@ -161,5 +197,5 @@ def load_policy(path: str | Path, backend: OnnxBackend = "tract", device: str = 
     if file.suffix == ".onnx":
         return _onnx_policy(file, backend)
     if file.suffix == ".pt" or file.name.endswith(".pt.xz"):
-        return _checkpoint_policy(file, device)
+        return _checkpoint_policy(file, device, privileged)
     raise PolicySourceError(f"{file}: unknown policy type {file.suffix!r}; expected .onnx, .pt or .pt.xz")

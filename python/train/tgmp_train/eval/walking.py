@@ -29,7 +29,7 @@ import torch
 import tyro
 
 from tgmp_train.envs import EnvConfig, KuavoEnv
-from tgmp_train.eval.policies import PolicyFn, load_policy
+from tgmp_train.eval.policies import PolicyFn, PrivilegedPolicy, load_policy
 
 #: The milestone's commands, by name.
 COMMANDS: dict[str, tuple[float, float, float]] = {
@@ -74,6 +74,11 @@ class WalkingEvalConfig:
     trials; 0, the default, is the milestone's protocol: the policy on its own. Above 0 it measures
     a policy of an assisted run at its curriculum's level (a training diagnostic, not a milestone
     figure)."""
+    privileged: bool = False
+    """Accept a privileged expert's checkpoint: its actor reads the environment's privileged
+    observations (base velocity, contact forces, ...) that a robot does not have, so the figures
+    measure the expert (or what the privileged information is worth, a training diagnostic) and
+    give no milestone verdict."""
     env_from_run: bool = True
     """Start from the environment of the run that wrote ``policy`` (the ``manifest.json`` beside a
     checkpoint: its gains, action scale, terminations and randomisation), so the policy meets the
@@ -173,17 +178,20 @@ def start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return base, quat, np.tile(env.q0.cpu().numpy(), (n, 1))
 
 
-def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str, CommandResult]:
+def evaluate(
+    cfg: WalkingEvalConfig, policy: PolicyFn | PrivilegedPolicy | None = None
+) -> dict[str, CommandResult]:
     """Runs every command of the milestone, each on its own `cfg.trials` robots of one environment.
 
     Args:
         cfg: The evaluation settings.
-        policy: The policy to run; ``cfg.policy`` loaded when None.
+        policy: The policy to run (a :class:`PrivilegedPolicy` gets the privileged observations
+            too); ``cfg.policy`` loaded when None (a privileged expert only with ``cfg.privileged``).
 
     Returns:
         The figures per command name.
     """
-    policy = policy or load_policy(cfg.policy)
+    policy = policy or load_policy(cfg.policy, privileged=cfg.privileged)
     env = KuavoEnv(env_config(cfg))
     group = np.repeat(np.arange(len(COMMANDS)), cfg.trials)
     cmd = torch.as_tensor(np.asarray(list(COMMANDS.values()), dtype=np.float64)[group], device=env.sim_device)
@@ -200,7 +208,10 @@ def evaluate(cfg: WalkingEvalConfig, policy: PolicyFn | None = None) -> dict[str
     counted = np.zeros(env.num_envs)
     for k in range(steps):
         with torch.no_grad():
-            actions = policy(obs.proprio, obs.height_scan)
+            if isinstance(policy, PrivilegedPolicy):
+                actions = policy(obs.proprio, obs.height_scan, obs.privileged)
+            else:
+                actions = policy(obs.proprio, obs.height_scan)
         obs, _, terminated, _, _ = env.step(actions)
         fell = alive & terminated.cpu().numpy()
         time_up[fell] = (k + 1) * env.dt
@@ -256,10 +267,14 @@ def execute(cfg: WalkingEvalConfig) -> None:
             f"drift {r.drift:.3f} m  single support {r.single_support:.1%}  "
             f"{'pass' if r.passed else 'FAIL'}"
         )
-    # With the assistant on, the robot is helped: no milestone verdict.
-    verdict = cfg.assist_level == 0.0 and all(r.passed for r in results.values())
+    # With the assistant on the robot is helped, and a privileged actor reads what a robot cannot:
+    # no milestone verdict.
+    judged = cfg.assist_level == 0.0 and not cfg.privileged
+    verdict = judged and all(r.passed for r in results.values())
     if cfg.assist_level > 0.0:
         print(f"milestone: not judged (assistant at level {cfg.assist_level})")
+    elif cfg.privileged:
+        print("milestone: not judged (--privileged: the actor reads privileged observations)")
     else:
         print("milestone:", "passed" if verdict else "not passed")
     if cfg.output is not None:
@@ -267,6 +282,7 @@ def execute(cfg: WalkingEvalConfig) -> None:
         payload = {
             "policy": str(cfg.policy),
             "assist_level": cfg.assist_level,
+            "privileged": cfg.privileged,
             "passed": verdict,
             "commands": {
                 k: {

@@ -3,8 +3,8 @@
 :class:`KuavoVecEnv` only re-packs what :class:`~tgmp_train.envs.KuavoEnv` returns:
 
 - ``proprio`` = ``EnvObs.proprio`` (N, 425), ``height_scan`` (N, 63), ``expert_state`` (N, 64);
-- ``privileged`` = the privileged extras at the end of ``EnvObs.critic`` (N, ``PRIVILEGED_DIM``)
-  (the critic network takes ``proprio`` and the scan itself);
+- ``privileged`` = ``EnvObs.privileged``, the privileged extras at the end of ``EnvObs.critic``
+  (N, ``PRIVILEGED_DIM``; the critic network takes ``proprio`` and the scan itself);
 - ``reward`` = the environment's total, whose term table was scaled by the group weights
   (:func:`group_weighted_config`): ``w1 r_task + w2 r_reg + w4 r_foothold``;
 - ``next_expert_state`` = ``info["expert_state_next"]``; ``log`` = ``info["log"]``.
@@ -87,7 +87,7 @@ class KuavoVecEnv:
         return Observations(
             proprio=obs.proprio,
             height_scan=obs.height_scan,
-            privileged=obs.critic[:, -PRIVILEGED_DIM:],
+            privileged=obs.privileged,
             expert_state=obs.expert_state,
         )
 
