@@ -23,6 +23,7 @@ from tgmp_train import distributed
 from tgmp_train.algorithms.amp import AMP
 from tgmp_train.algorithms.checks import check_finite, check_gradients
 from tgmp_train.algorithms.symmetry import Mirrors, TorchMirror
+from tgmp_train.envs.observations import privileged_term
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.storage.rollout import MiniBatch, RolloutStorage
 
@@ -63,6 +64,10 @@ class PPOConfig:
     """Global gradient-norm clip."""
     symmetry: bool = False
     """Opt-in, not in the paper: augment every mini-batch with its left/right mirror image."""
+    estimation_coef: float = 1.0
+    """Weight of the velocity estimator's regression loss (mean squared error against the
+    privileged base velocity, (m/s)^2), for an actor with an estimator
+    (`PolicyConfig.velocity_estimator`); no effect without one."""
 
     def __post_init__(self) -> None:
         if self.schedule not in ("adaptive", "fixed"):
@@ -135,12 +140,13 @@ class PPO:
             batch: The mini-batch.
 
         Returns:
-            ``surrogate``, ``value`` and ``entropy`` (scalars), and the per-row KL divergence
+            ``surrogate``, ``value`` and ``entropy`` (scalars), ``estimation`` (the velocity
+            estimator's mean squared error, for an actor with one), and the per-row KL divergence
             between the rollout policy and the current one, shape (B,) (no gradient).
         """
         cfg = self.config
         ac = self.actor_critic
-        dist = ac.distribution(batch.proprio, batch.height_scan, batch.privileged)
+        dist, estimate = ac.distribution_and_estimate(batch.proprio, batch.height_scan, batch.privileged)
         log_probs = dist.log_prob(batch.actions).sum(dim=-1)
         values = ac.evaluate(batch.proprio, batch.height_scan, batch.privileged)
         ratio = torch.exp(log_probs - batch.old_log_probs)
@@ -158,7 +164,11 @@ class PPO:
         entropy = dist.entropy().sum(dim=-1).mean()
         with torch.no_grad():
             kl = gaussian_kl(batch.old_mean, batch.old_std, dist.mean, dist.stddev)
-        return {"surrogate": surrogate, "value": value_loss, "entropy": entropy}, kl
+        terms = {"surrogate": surrogate, "value": value_loss, "entropy": entropy}
+        if estimate is not None:
+            target = privileged_term(batch.privileged, "base_lin_vel")
+            terms["estimation"] = (estimate - target).square().sum(dim=-1).mean()
+        return terms, kl
 
     def update(self, storage: RolloutStorage, amp: AMP | None = None) -> dict[str, float]:
         """Runs the epochs of mini-batch updates on a full buffer (returns already computed).
@@ -169,6 +179,7 @@ class PPO:
 
         Returns:
             Means over the mini-batches: ``loss/surrogate``, ``loss/value``, ``loss/entropy``,
+            ``loss/estimation`` (an actor with a velocity estimator: squared error, (m/s)^2),
             ``policy/kl`` (on the rollout's rows, not their mirror images), ``policy/learning_rate``,
             ``policy/std``, and the discriminator's ``disc/*`` statistics when ``amp`` is given.
 
@@ -197,6 +208,8 @@ class PPO:
                 + cfg.value_loss_coef * terms["value"]
                 - cfg.entropy_coef * terms["entropy"]
             )
+            if "estimation" in terms:
+                loss = loss + cfg.estimation_coef * terms["estimation"]
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             distributed.average_gradients(self.actor_critic.parameters())

@@ -28,6 +28,24 @@ HISTORY_DIM = tgmp.HISTORY_DIM
 PRIVILEGED_SCALE = np.concatenate([np.full(size, scale) for _, size, scale, _ in tgmp.PRIVILEGED_TERMS])
 
 
+def privileged_term(extras: torch.Tensor, name: str) -> torch.Tensor:
+    """Term `name` of `tgmp.PRIVILEGED_TERMS` in SI units, (N, size), from scaled extras
+    (N, PRIVILEGED_DIM) as `scale_privileged` writes them (`EnvObs.privileged`).
+
+    Raises:
+        KeyError: No such term.
+        ValueError: ``extras`` is not PRIVILEGED_DIM wide.
+    """
+    if extras.shape[-1] != PRIVILEGED_DIM:
+        raise ValueError(f"privileged extras are {PRIVILEGED_DIM} wide, got shape {tuple(extras.shape)}")
+    start = 0
+    for term, size, scale, _ in tgmp.PRIVILEGED_TERMS:
+        if term == name:
+            return extras[..., start : start + size] / scale
+        start += size
+    raise KeyError(f"no privileged term {name!r}; the terms are {[t[0] for t in tgmp.PRIVILEGED_TERMS]}")
+
+
 @dataclass
 class EnvObs:
     """Observations of N robots (float32 torch tensors on the environment's device).

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from tgmp_train.eval.errors import PolicySourceError
-from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE
+from tgmp_train.runners.protocol import NUM_ACTIONS
 
 OnnxBackend = Literal["tract", "onnxruntime"]
 
@@ -94,16 +94,6 @@ def _onnx_policy(path: Path, backend: OnnxBackend) -> PolicyFn:
     raise PolicySourceError(f"unknown ONNX backend {backend!r}; choose 'tract' or 'onnxruntime'")
 
 
-def _hidden_dims(state: Mapping[str, torch.Tensor], prefix: str) -> tuple[int, ...]:
-    """Hidden widths of an ``mlp`` from its Linear weights ``{prefix}{i}.weight`` (last one is the output)."""
-    layers = sorted(
-        (int(k[len(prefix) :].split(".")[0]), v)
-        for k, v in state.items()
-        if k.startswith(prefix) and k.endswith(".weight")
-    )
-    return tuple(int(w.shape[0]) for _, w in layers[:-1])
-
-
 class _TorchPolicy:
     def __init__(self, actor: torch.nn.Module) -> None:
         self._actor = actor
@@ -153,18 +143,8 @@ def _checkpoint_policy(path: Path, device: str, privileged: bool) -> PolicyFn | 
             f"{path}: a privileged expert's actor needs privileged observations; evaluate deployable "
             "policies (or load it as a privileged expert: privileged=True, eval-walking --privileged)"
         )
-    weights = state["actor_critic"]
-    model = ActorCritic(
-        PROPRIO_DIM,
-        SCAN_SHAPE,
-        int(state["num_privileged_obs"]),
-        NUM_ACTIONS,
-        actor_privileged=expert,
-        actor_hidden_dims=_hidden_dims(weights, "actor.net."),
-        critic_hidden_dims=_hidden_dims(weights, "critic."),
-    )
     try:
-        model.load_state_dict(weights)
+        model = ActorCritic.from_weights(state["actor_critic"], int(state["num_privileged_obs"]), expert)
     except RuntimeError as err:
         raise PolicySourceError(f"{path}: the checkpoint does not fit the actor-critic ({err})") from err
     if expert:

@@ -6,6 +6,13 @@ T-GMP CVAE's terrain CNN, :class:`tgmp_train.modules.cvae.TerrainEncoder`), join
 MLP [512, 256, 128] (ELU) outputs the action mean; the standard deviation is a learnable
 per-joint parameter (state independent).
 
+Opt-in, not in the paper: a **velocity estimator** (Ji et al. 2022, "Concurrent training of a
+control policy and a state estimator"), an MLP from ``[O_t, c_t, g_t]`` to the base's linear
+velocity in the base frame, which the robot cannot measure. PPO trains it by regression on the
+privileged base velocity (`PPOConfig.estimation_coef`), and its estimate (gradient stopped) is the
+last input of the actor MLP. It is part of the actor, so the exported policy and the runtime keep
+their inputs.
+
 Critic input: ``[O_t, c_t, g_t]``, the raw height scan (63) and the privileged observations; MLP
 [512, 256, 128] (ELU) to one value. The privileged observations arrive in SI units (torques,
 contact forces, accelerations): they are standardised by running statistics
@@ -48,8 +55,12 @@ def mlp(in_dim: int, hidden_dims: Sequence[int], out_dim: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+#: Size of the velocity estimator's output: the base's linear velocity in the base frame, m/s.
+ESTIMATE_DIM: int = 3
+
+
 class Actor(nn.Module):
-    """The policy mean: height-scan CNN + MLP.
+    """The policy mean: height-scan CNN + MLP (and the optional velocity estimator).
 
     Args:
         proprio_dim: Size of ``[O_t, c_t, g_t]`` (425).
@@ -59,6 +70,7 @@ class Actor(nn.Module):
         hidden_dims: MLP hidden layers.
         scan_encoder: Sizes of the terrain CNN (the CVAE's :class:`CVAEConfig` fields
             ``conv_channels`` and ``terrain_embedding_dim``; the CVAE's defaults when omitted).
+        estimator_dims: Hidden layers of the velocity estimator (empty: no estimator).
     """
 
     def __init__(
@@ -69,6 +81,7 @@ class Actor(nn.Module):
         num_actions: int,
         hidden_dims: Sequence[int],
         scan_encoder: CVAEConfig | None = None,
+        estimator_dims: Sequence[int] = (),
     ) -> None:
         super().__init__()
         sizes = scan_encoder or CVAEConfig()
@@ -76,8 +89,10 @@ class Actor(nn.Module):
         self.scan_shape = scan_shape
         self.privileged_dim = privileged_dim
         self.scan_encoder = TerrainEncoder(scan_shape, sizes.conv_channels, sizes.terrain_embedding_dim)
+        self.estimator = mlp(proprio_dim, estimator_dims, ESTIMATE_DIM) if estimator_dims else None
         embed_dim = sizes.terrain_embedding_dim
-        self.net = mlp(proprio_dim + embed_dim + privileged_dim, hidden_dims, num_actions)
+        estimate_dim = ESTIMATE_DIM if self.estimator is not None else 0
+        self.net = mlp(proprio_dim + embed_dim + privileged_dim + estimate_dim, hidden_dims, num_actions)
 
     def forward(
         self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor | None = None
@@ -93,12 +108,35 @@ class Actor(nn.Module):
         Returns:
             Action mean, shape (B, 26).
         """
+        return self.mean_and_estimate(proprio, height_scan, privileged)[0]
+
+    def mean_and_estimate(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Action mean (B, 26) and the velocity estimate (B, 3) it was computed from (None without
+        an estimator); arguments as :meth:`forward`. The mean's gradient does not reach the
+        estimator: only its regression trains it."""
         parts = [proprio, self.scan_encoder(height_scan.reshape(-1, *self.scan_shape))]
         if self.privileged_dim > 0:
             if privileged is None:
                 raise ValueError(f"this actor takes privileged observations of size {self.privileged_dim}")
             parts.append(privileged)
-        return self.net(torch.cat(parts, dim=-1))
+        estimate = None
+        if self.estimator is not None:
+            estimate = self.estimator(proprio)
+            parts.append(estimate.detach())
+        return self.net(torch.cat(parts, dim=-1)), estimate
+
+
+def _hidden_dims(weights: Mapping[str, torch.Tensor], prefix: str) -> tuple[int, ...]:
+    """Hidden widths of an `mlp` from its Linear weights ``{prefix}{i}.weight`` (the last one is
+    the output layer); empty when there is none."""
+    layers = sorted(
+        (int(k[len(prefix) :].split(".")[0]), v)
+        for k, v in weights.items()
+        if k.startswith(prefix) and k.endswith(".weight")
+    )
+    return tuple(int(w.shape[0]) for _, w in layers[:-1])
 
 
 def _clamp_noise_after_load(module: ActorCritic, _incompatible_keys: object) -> None:
@@ -120,6 +158,7 @@ class ActorCritic(nn.Module):
         init_noise_std: Initial standard deviation of every action dimension.
         max_noise_std: Cap on every action dimension's standard deviation, kept by `clamp_noise`
             (None: no cap).
+        estimator_dims: Hidden layers of the actor's velocity estimator (empty: none).
     """
 
     def __init__(
@@ -133,6 +172,7 @@ class ActorCritic(nn.Module):
         critic_hidden_dims: Sequence[int] = (512, 256, 128),
         init_noise_std: float = 1.0,
         max_noise_std: float | None = None,
+        estimator_dims: Sequence[int] = (),
     ) -> None:
         super().__init__()
         if init_noise_std <= 0.0:
@@ -143,7 +183,12 @@ class ActorCritic(nn.Module):
         self.num_actions = num_actions
         self.actor_privileged = actor_privileged
         self.actor = Actor(
-            proprio_dim, scan_shape, privileged_dim if actor_privileged else 0, num_actions, actor_hidden_dims
+            proprio_dim,
+            scan_shape,
+            privileged_dim if actor_privileged else 0,
+            num_actions,
+            actor_hidden_dims,
+            estimator_dims=estimator_dims,
         )
         scan_dim = scan_shape[0] * scan_shape[1]
         self.critic = mlp(proprio_dim + scan_dim + privileged_dim, critic_hidden_dims, 1)
@@ -151,6 +196,36 @@ class ActorCritic(nn.Module):
         self.privileged_normalizer = EmpiricalNormalization(privileged_dim)
         self.clamp_noise()
         self.register_load_state_dict_post_hook(_clamp_noise_after_load)
+
+    @classmethod
+    def from_weights(
+        cls, weights: Mapping[str, torch.Tensor], num_privileged_obs: int, actor_privileged: bool
+    ) -> ActorCritic:
+        """The networks of a checkpoint's ``actor_critic`` state, their layer sizes (actor,
+        critic, velocity estimator) read from its weights, loaded.
+
+        Args:
+            weights: An ``ActorCritic.state_dict()`` of this project's dimensions.
+            num_privileged_obs: The checkpoint's privileged size P.
+            actor_privileged: Whether its actor is a privileged expert's.
+
+        Raises:
+            RuntimeError: The weights do not fit (torch's message names the parameter).
+        """
+        from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE
+
+        model = cls(
+            PROPRIO_DIM,
+            SCAN_SHAPE,
+            num_privileged_obs,
+            NUM_ACTIONS,
+            actor_privileged=actor_privileged,
+            actor_hidden_dims=_hidden_dims(weights, "actor.net."),
+            critic_hidden_dims=_hidden_dims(weights, "critic."),
+            estimator_dims=_hidden_dims(weights, "actor.estimator."),
+        )
+        model.load_state_dict(weights)
+        return model
 
     @torch.no_grad()
     def clamp_noise(self) -> None:
@@ -164,9 +239,10 @@ class ActorCritic(nn.Module):
     def warm_start(self, weights: Mapping[str, torch.Tensor]) -> list[str]:
         """Starts from another actor-critic's weights (a warm start, not a resume).
 
-        The actor must have the same hidden layers. A deployable actor warms a privileged one: its
-        first layer's columns are copied and the privileged inputs' columns start at zero, so the
-        warmed actor acts exactly as the source at first. The critic, the action noise and the
+        The actor must have the same hidden layers. A deployable actor warms a privileged one, and
+        an actor without a velocity estimator one with it: its first layer's columns are copied and
+        the new inputs' columns start at zero, so the warmed actor acts exactly as the source at
+        first (an estimator the source lacks starts fresh). The critic, the action noise and the
         privileged normaliser are copied when their shapes match and start fresh otherwise.
 
         Args:
@@ -184,7 +260,7 @@ class ActorCritic(nn.Module):
         fresh = []
         for name, value in own.items():
             source = weights.get(name)
-            if not name.startswith("actor."):
+            if not name.startswith("actor.") or (name.startswith("actor.estimator.") and source is None):
                 if source is not None and source.shape == value.shape:
                     value.copy_(source)
                 else:
@@ -230,8 +306,17 @@ class ActorCritic(nn.Module):
         Returns:
             A diagonal Gaussian with batch shape (B, 26).
         """
-        mean = self.actor(proprio, height_scan, self._actor_privileged(privileged))
-        return Normal(mean, self.std.expand_as(mean))
+        return self.distribution_and_estimate(proprio, height_scan, privileged)[0]
+
+    def distribution_and_estimate(
+        self, proprio: torch.Tensor, height_scan: torch.Tensor, privileged: torch.Tensor
+    ) -> tuple[Normal, torch.Tensor | None]:
+        """The action distribution and the actor's velocity estimate (B, 3), None without an
+        estimator; arguments as :meth:`distribution`."""
+        mean, estimate = self.actor.mean_and_estimate(
+            proprio, height_scan, self._actor_privileged(privileged)
+        )
+        return Normal(mean, self.std.expand_as(mean)), estimate
 
     def _actor_privileged(self, privileged: torch.Tensor | None) -> torch.Tensor | None:
         if not self.actor_privileged or privileged is None:

@@ -239,6 +239,11 @@ class PolicyConfig:
     between the noisy policy that trains and the mean action that is deployed."""
     actor_privileged: bool = False
     """Feed the privileged observations to the actor too (privileged experts only: not deployable)."""
+    velocity_estimator: tuple[int, ...] = ()
+    """Opt-in, not in the paper: hidden layers of a velocity estimator in the actor (an MLP from
+    ``proprio`` to the base's linear velocity, trained by regression on the privileged one with
+    `PPOConfig.estimation_coef`; its estimate is an input of the actor MLP and part of the exported
+    policy; `tgmp_train.modules.actor_critic`). Empty: none, the paper's actor."""
 
 
 #: Finished episodes over which episode length and return are averaged (as rsl_rl).
@@ -375,6 +380,7 @@ class OnPolicyRunner:
             critic_hidden_dims=policy.critic_hidden_dims,
             init_noise_std=policy.init_noise_std,
             max_noise_std=policy.max_noise_std,
+            estimator_dims=policy.velocity_estimator,
         ).to(self.device)
         self.ppo = PPO(self.actor_critic, ppo, self.generator, mirrors)
         self.amp = amp

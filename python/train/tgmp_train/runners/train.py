@@ -21,7 +21,7 @@ from tgmp_train.envs.config import EnvConfig
 from tgmp_train.modules.actor_critic import ActorCritic
 from tgmp_train.modules.discriminator import Discriminator
 from tgmp_train.runners.on_policy import OnPolicyRunner, RewardGroupWeights, StateReward, load_checkpoint
-from tgmp_train.runners.protocol import EXPERT_STATE_DIM, NUM_ACTIONS, PROPRIO_DIM, SCAN_SHAPE, VecEnv
+from tgmp_train.runners.protocol import EXPERT_STATE_DIM, VecEnv
 
 EnvFactory = Callable[[RewardGroupWeights], VecEnv]
 
@@ -155,19 +155,8 @@ def load_actor_critic(path: Path, device: str = "cpu") -> tuple[ActorCritic, dic
     """
     state = load_checkpoint(path, device)
     weights = state["actor_critic"]
-    hidden = [w.shape[0] for k, w in weights.items() if k.startswith("actor.net.") and k.endswith(".weight")]
-    critic = [w.shape[0] for k, w in weights.items() if k.startswith("critic.") and k.endswith(".weight")]
-    ac = ActorCritic(
-        PROPRIO_DIM,
-        SCAN_SHAPE,
-        int(state["num_privileged_obs"]),
-        NUM_ACTIONS,
-        actor_privileged=bool(state["actor_privileged"]),
-        actor_hidden_dims=hidden[:-1],
-        critic_hidden_dims=critic[:-1],
-    ).to(device)
-    ac.load_state_dict(weights)
-    return ac.eval(), state
+    ac = ActorCritic.from_weights(weights, int(state["num_privileged_obs"]), bool(state["actor_privileged"]))
+    return ac.to(device).eval(), state
 
 
 def collect(cfg: CollectConfig) -> int:
