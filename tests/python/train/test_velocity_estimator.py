@@ -92,10 +92,11 @@ def test_the_estimator_learns_the_velocity_and_only_its_regression_trains_it() -
             torch.testing.assert_close(value, before[name], msg=f"the policy loss reached {name}")
     assert not torch.equal(frozen.actor.net[0].weight, before["net.0.weight"]), "the actor itself trains"
 
+    # The estimator has its own rate: it learns while the policy's is tiny.
     ac = _estimating()
     ppo = PPO(
         ac,
-        PPOConfig(num_steps_per_env=4, learning_rate=3e-3, schedule="fixed"),
+        PPOConfig(num_steps_per_env=4, learning_rate=1e-6, schedule="fixed", estimation_learning_rate=3e-3),
         torch.Generator().manual_seed(0),
     )
     losses = []
@@ -149,3 +150,35 @@ def test_an_actor_with_an_estimator_exports_and_loads_for_evaluation(tmp_path: P
     proprio, scan = torch.randn(6, PROPRIO_DIM), torch.randn(6, SCAN_DIM)
     with torch.no_grad():
         torch.testing.assert_close(policy(proprio, scan), ac.act_inference(proprio, scan))
+
+
+def test_a_restored_optimizer_keeps_the_schedule_s_rate_and_the_configured_estimator_rate() -> None:
+    torch.manual_seed(3)
+    gen = torch.Generator().manual_seed(3)
+    ac = _estimating()
+    ppo = PPO(ac, PPOConfig(num_steps_per_env=4), torch.Generator().manual_seed(0))
+    storage = RolloutStorage(4, 16, PROPRIO_DIM, SCAN_DIM, PRIVILEGED_DIM, 64, NUM_ACTIONS)
+    _fill(ac, storage, torch.zeros(8, 3), gen)
+    ppo.update(storage)
+    assert [g["lr"] for g in ppo.optimizer.param_groups][1] == 1e-3
+    state = ppo.optimizer.state_dict()
+    again = PPO(ac, PPOConfig(num_steps_per_env=4, estimation_learning_rate=2e-4), torch.Generator())
+    again.load_optimizer(state, 5e-5)
+    assert [g["lr"] for g in again.optimizer.param_groups] == [5e-5, 2e-4]
+    assert again.learning_rate == 5e-5
+    estimator = next(ac.actor.estimator.parameters())
+    torch.testing.assert_close(
+        again.optimizer.state[estimator]["exp_avg"], ppo.optimizer.state[estimator]["exp_avg"]
+    )
+
+
+def test_a_runner_refuses_an_estimator_without_the_kuavo_privileged_observations(tmp_path: Path) -> None:
+    from tgmp_train.runners.on_policy import OnPolicyRunner, PolicyConfig, RewardGroupWeights, RunnerConfig
+    from tgmp_train.runners.testing import LinearTrackingEnv
+
+    env = LinearTrackingEnv(num_envs=4, max_episode_length=10)
+    policy = PolicyConfig(actor_hidden_dims=(8,), critic_hidden_dims=(8,), velocity_estimator=(8,))
+    with pytest.raises(ValueError, match=f"{PRIVILEGED_DIM} privileged observations, this environment has"):
+        OnPolicyRunner(
+            env, policy, PPOConfig(), RewardGroupWeights(), RunnerConfig(log_dir=tmp_path, progress=False)
+        )

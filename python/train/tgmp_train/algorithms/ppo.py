@@ -68,6 +68,9 @@ class PPOConfig:
     """Weight of the velocity estimator's regression loss (mean squared error against the
     privileged base velocity, (m/s)^2), for an actor with an estimator
     (`PolicyConfig.velocity_estimator`); no effect without one."""
+    estimation_learning_rate: float = 1e-3
+    """Adam learning rate of the velocity estimator, fixed (its own parameter group and gradient
+    clip: a regression, not a policy step that the KL schedule sizes)."""
 
     def __post_init__(self) -> None:
         if self.schedule not in ("adaptive", "fixed"):
@@ -121,17 +124,37 @@ class PPO:
             else {}
         )
         self.learning_rate = config.learning_rate
-        self.optimizer = torch.optim.Adam(actor_critic.parameters(), lr=self.learning_rate)
+        # The velocity estimator is a regression with its own rate and gradient clip; the policy
+        # and value parameters are the first group, the one the schedule sets.
+        estimator = actor_critic.actor.estimator
+        self._estimator_params = list(estimator.parameters()) if estimator is not None else []
+        own = {id(p) for p in self._estimator_params}
+        self._policy_params = [p for p in actor_critic.parameters() if id(p) not in own]
+        groups = [{"params": self._policy_params, "lr": self.learning_rate}]
+        if self._estimator_params:
+            groups.append({"params": self._estimator_params, "lr": config.estimation_learning_rate})
+        self.optimizer = torch.optim.Adam(groups)
         self.generator = generator
+
+    def set_learning_rate(self, rate: float) -> None:
+        """The policy and value networks' learning rate (the estimator keeps its own)."""
+        self.learning_rate = rate
+        self.optimizer.param_groups[0]["lr"] = rate
+
+    def load_optimizer(self, state: dict, rate: float) -> None:
+        """Restores a checkpoint's Adam state with the policy rate `rate` and the configured
+        estimator rate (the ones the checkpoint's groups held are not kept)."""
+        self.optimizer.load_state_dict(state)
+        self.set_learning_rate(rate)
+        for group in self.optimizer.param_groups[1:]:
+            group["lr"] = self.config.estimation_learning_rate
 
     def _adapt_learning_rate(self, kl: float) -> None:
         cfg = self.config
         if kl > 2.0 * cfg.desired_kl:
-            self.learning_rate = max(cfg.min_learning_rate, self.learning_rate / 1.5)
+            self.set_learning_rate(max(cfg.min_learning_rate, self.learning_rate / 1.5))
         elif 0.0 < kl < 0.5 * cfg.desired_kl:
-            self.learning_rate = min(cfg.max_learning_rate, self.learning_rate * 1.5)
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.learning_rate
+            self.set_learning_rate(min(cfg.max_learning_rate, self.learning_rate * 1.5))
 
     def losses(self, batch: MiniBatch) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
         """The three PPO loss terms on one mini-batch.
@@ -214,7 +237,9 @@ class PPO:
             loss.backward()
             distributed.average_gradients(self.actor_critic.parameters())
             check_gradients("actor-critic", self.actor_critic.named_parameters())
-            nn.utils.clip_grad_norm_(self.actor_critic.parameters(), cfg.max_grad_norm)
+            nn.utils.clip_grad_norm_(self._policy_params, cfg.max_grad_norm)
+            if self._estimator_params:
+                nn.utils.clip_grad_norm_(self._estimator_params, cfg.max_grad_norm)
             self.optimizer.step()
             self.actor_critic.clamp_noise()
             stats = {f"loss/{name}": value.item() for name, value in terms.items()}

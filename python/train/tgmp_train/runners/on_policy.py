@@ -370,6 +370,12 @@ class OnPolicyRunner:
         self.generator = seed_everything(runner.seed)
         if runner.torch_threads > 0:
             torch.set_num_threads(runner.torch_threads)
+        if policy.velocity_estimator and env.num_privileged_obs != tgmp.PRIVILEGED_DIM:
+            raise ValueError(
+                "--policy.velocity-estimator regresses the privileged base velocity: it needs the "
+                f"Kuavo environment's {tgmp.PRIVILEGED_DIM} privileged observations, this environment "
+                f"has {env.num_privileged_obs}"
+            )
         self.actor_critic = ActorCritic(
             PROPRIO_DIM,
             SCAN_SHAPE,
@@ -687,13 +693,11 @@ class OnPolicyRunner:
                 "it cannot be resumed, start a run from it with --runner.init-from"
             )
         self.actor_critic.load_state_dict(state["actor_critic"])
-        self.ppo.optimizer.load_state_dict(state["optimizer"])
         # The adaptive schedule's rate is state and continues; a fixed schedule's is the config's
         # (a run switched to `--ppo.schedule fixed --ppo.learning-rate X` trains at X).
-        if self.ppo.config.schedule == "adaptive":
-            self.ppo.learning_rate = float(state["learning_rate"])
-        for group in self.ppo.optimizer.param_groups:
-            group["lr"] = self.ppo.learning_rate
+        adaptive = self.ppo.config.schedule == "adaptive"
+        rate = float(state["learning_rate"]) if adaptive else self.ppo.learning_rate
+        self.ppo.load_optimizer(state["optimizer"], rate)
         self.iteration = int(state["iteration"])
         self.env_steps = int(state.get("env_steps", 0))
         self.wall_time = float(state.get("wall_time", 0.0))
