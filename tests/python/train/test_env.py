@@ -85,6 +85,36 @@ def test_the_gait_clock_runs_per_robot_from_each_reset_and_pays_the_contact_sche
     env.close()
 
 
+def test_the_mean_velocity_term_averages_each_robot_s_last_steps_since_its_reset() -> None:
+    cfg = small_config(("flat",), num_envs=3)
+    cfg.rewards.weights.lin_vel_tracking_mean = 1.0
+    cfg.rewards.velocity_window = 5
+    cfg.rewards.tracking_sigma_mean = 0.05
+    cfg.commands.resample_time = 1e9
+    env = KuavoEnv(cfg)
+    env.reset()
+    history: list[list[np.ndarray]] = [[] for _ in range(3)]
+    g = torch.Generator().manual_seed(3)
+    checked = short = 0
+    for _ in range(200):
+        command = env.commands[:, :2].numpy().copy()
+        _, _, terminated, truncated, info = env.step(0.6 * torch.randn(3, 26, generator=g))
+        done = (terminated | truncated).numpy()
+        for i in range(3):
+            history[i].append(env.base_lin_vel[i, :2].numpy().copy())
+        if not done.any():
+            mean = np.array([np.mean(h[-5:], axis=0) for h in history])
+            paid = env.dt * np.exp(-np.sum((mean - command) ** 2, axis=1) / 0.05)
+            assert info["log"]["reward/lin_vel_tracking_mean"] == pytest.approx(paid.mean(), rel=1e-9)
+            checked += 1
+            short += any(len(h) < 5 for h in history)
+        for i in np.flatnonzero(done):
+            history[i] = []
+    # Checked often, also early in episodes that followed a reset (fewer than 5 steps to average).
+    assert checked > 100 and short > 0, (checked, short)
+    env.close()
+
+
 def test_the_stride_reference_takes_its_rate_from_the_clock_and_the_urdf() -> None:
     cfg = small_config(("flat",))
     cfg.rewards.gait_stride = True

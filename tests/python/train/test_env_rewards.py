@@ -88,6 +88,8 @@ def constructed_state() -> StepState:
         non_foot_contact=np.array([False, True]),
         terminated=np.array([False, True]),
         feet_height=np.array([[0.0, 0.10], [0.3, 0.02]]),
+        # Robot 0 averaged 0.05 m/s slower and 0.05 m/s further right than its command.
+        mean_lin_vel=np.array([[0.95, -0.15], [0.0, 0.0]]),
         # Robot 0 at a quarter of its gait (left stance, right swing); robot 1 at 0.7 (left
         # swing, right stance: its right foot is in the air out of turn).
         gait_phase=np.array([0.25, 0.7]),
@@ -102,6 +104,7 @@ CFG = RewardConfig(
     sole_threshold=0.02,
     contact_force_threshold=500.0,
     tracking_sigma=1.0,
+    tracking_sigma_mean=0.01,
     base_height_target=0.8,
     soft_joint_limit=1.0,
 )
@@ -112,6 +115,8 @@ EXPECTED_ROBOT0 = {
     "lin_vel_tracking": math.exp(-0.08),
     # (0.3 - 0.5)^2 = 0.04
     "ang_vel_tracking": math.exp(-0.04),
+    # |(0.95, -0.15) - (1.0, -0.1)|^2 = 0.005, sigma_mean 0.01
+    "lin_vel_tracking_mean": math.exp(-0.5),
     "joint_vel": 1.0 + 4.0 + 9.0,
     "joint_acc": 100.0**2,
     "joint_torque": 100.0 + 25.0 + 4.0,
@@ -174,6 +179,7 @@ def test_each_term_matches_the_hand_value(name: str) -> None:
 def test_terms_at_rest() -> None:
     value = {name: float(fn(constructed_state(), CFG)[1]) for name, fn in REWARD_TERMS.items()}
     assert value["lin_vel_tracking"] == 1.0 and value["ang_vel_tracking"] == 1.0
+    assert value["lin_vel_tracking_mean"] == 1.0
     assert value["termination"] == 1.0
     # A toe distance of inf (no terrain below) and exactly the threshold give no penalty.
     assert value["foothold_toe"] == 0.0
@@ -380,7 +386,11 @@ def test_every_term_has_a_weight() -> None:
 
 def test_every_term_declares_its_group_beside_its_weight() -> None:
     groups = {name: term_group(name) for name in REWARD_TERMS}
-    assert {n for n, g in groups.items() if g == "task"} == {"lin_vel_tracking", "ang_vel_tracking"}
+    assert {n for n, g in groups.items() if g == "task"} == {
+        "lin_vel_tracking",
+        "lin_vel_tracking_mean",
+        "ang_vel_tracking",
+    }
     assert {n for n, g in groups.items() if g == "foothold"} == {"foothold_toe", "foothold_sole"}
     assert set(groups.values()) == set(REWARD_GROUPS)
     with pytest.raises(KeyError, match="no reward term 'feet_slid'"):

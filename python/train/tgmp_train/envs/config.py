@@ -317,6 +317,12 @@ class RewardTermWeights:
     """exp(-|v_xy - v_xy^cmd|^2)."""
     ang_vel_tracking: float = term(3.0, "task")
     """exp(-(w_z - w_z^cmd)^2)."""
+    lin_vel_tracking_mean: float = term(0.0, "task")
+    """Opt-in, not in the paper: exp(-|mean v_xy - v_xy^cmd|^2 / `RewardConfig.tracking_sigma_mean`)
+    with the planar base velocity averaged over the last `RewardConfig.velocity_window` policy
+    steps: the stride's own oscillation averages out, so a sharp kernel can see the error of the
+    mean speed (a stand's 0.05 m/s creep costs 2.5 % of `lin_vel_tracking` at sigma 0.1 and 22 %
+    here at 0.01; 0 = off)."""
     joint_vel: float = term(-2.0e-3, "reg")
     """|qdot|^2."""
     joint_acc: float = term(-2.5e-7, "reg")
@@ -380,6 +386,11 @@ class RewardConfig:
     """Multiply every weighted term by the policy step (Isaac Lab's reward-manager convention)."""
     tracking_sigma: float = 1.0
     """Denominator of the tracking exponentials, (m/s)^2 and (rad/s)^2 (1 = the paper's form)."""
+    tracking_sigma_mean: float = 0.01
+    """Denominator of the `lin_vel_tracking_mean` exponential, (m/s)^2."""
+    velocity_window: int = 40
+    """Policy steps over which `lin_vel_tracking_mean` averages the planar base velocity (40: the
+    walking recipes' gait period, one stride)."""
     contact_force_threshold: float = 500.0
     """Foot contact force above which the contact-force term penalises, N."""
     contact_threshold: float = 1.0
@@ -422,6 +433,12 @@ class RewardConfig:
     def __post_init__(self) -> None:
         if not 0.0 < self.soft_joint_limit <= 1.0:
             raise ValueError(f"RewardConfig.soft_joint_limit must lie in (0, 1], got {self.soft_joint_limit}")
+        if not self.velocity_window >= 1:
+            raise ValueError(
+                f"RewardConfig.velocity_window must be >= 1 policy step, got {self.velocity_window}"
+            )
+        if not self.tracking_sigma_mean > 0.0:
+            raise ValueError(f"RewardConfig.tracking_sigma_mean must be > 0, got {self.tracking_sigma_mean}")
 
 
 @dataclass

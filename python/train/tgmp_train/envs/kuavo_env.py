@@ -205,6 +205,11 @@ class KuavoEnv:
         self.feet_air_time = torch.zeros((n, 2), **f64)
         self.touchdown_air_time = torch.zeros((n, 2), **f64)
         self.feet_contact_time = torch.zeros((n, 2), **f64)
+        # The last `velocity_window` planar base velocities of each robot (a ring over the step
+        # count; a reset robot's rows are zeroed and its count restarts).
+        self.velocity_history = torch.zeros((n, cfg.rewards.velocity_window, 2), **f64)
+        self.velocity_count = torch.zeros(n, **f64)
+        self._velocity_slot = 0
         self.episode_sums: dict[str, torch.Tensor] = {}
         self.outcomes: list[tuple[str, int]] = []
 
@@ -516,6 +521,10 @@ class KuavoEnv:
             self.feet_air_time.masked_fill_(self.foot_contact, 0.0)
             self.feet_contact_time += self.dt
             self.feet_contact_time.masked_fill_(~self.foot_contact, 0.0)
+            window = self.velocity_history.shape[1]
+            self.velocity_history[:, self._velocity_slot] = self.base_lin_vel[:, :2]
+            self._velocity_slot = (self._velocity_slot + 1) % window
+            self.velocity_count = torch.clamp(self.velocity_count + 1.0, max=window)
 
     def _geometry(self) -> None:
         """One tgmp batch call each, on the host: downward rays, height scan, foothold distances."""
@@ -563,6 +572,8 @@ class KuavoEnv:
             non_foot_contact=self.non_foot_contact,
             terminated=terminated,
             feet_height=self.feet_height,
+            mean_lin_vel=self.velocity_history.sum(dim=1)
+            / torch.clamp(self.velocity_count, min=1.0)[:, None],
             gait_phase=self.gait_phase,
             gait_stride_rate=self.gait_stride_rate,
             q0=self.q0,
@@ -616,6 +627,8 @@ class KuavoEnv:
         self.feet_air_time[ids] = 0.0
         self.touchdown_air_time[ids] = 0.0
         self.feet_contact_time[ids] = 0.0
+        self.velocity_history[ids] = 0.0
+        self.velocity_count[ids] = 0.0
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
         traversal = self._tiles.traversal[self.tile[ids]]

@@ -55,6 +55,8 @@ class StepState:
         non_foot_contact: (N,) whether a non-foot body touched the terrain during the step.
         terminated: (N,) reset by a termination (not a time-out).
         feet_height: (N, 2) sole-centre height above the terrain below it, m (inf above a gap).
+        mean_lin_vel: (N, 2) planar base velocity (base frame) averaged over the robot's last
+            `RewardConfig.velocity_window` policy steps (fewer at an episode's start), m/s.
         q0: (26,) the default joint positions, rad.
         gait_phase: (N,) the gait phase in [0, 1) of the observation the action was chosen on,
             None without a gait clock.
@@ -87,6 +89,7 @@ class StepState:
     non_foot_contact: torch.Tensor
     terminated: torch.Tensor
     feet_height: torch.Tensor
+    mean_lin_vel: torch.Tensor
     q0: torch.Tensor
     gait_phase: torch.Tensor | None = None
     gait_stride_rate: float | None = None
@@ -110,6 +113,14 @@ def reward_lin_vel_tracking(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """exp(-|v_xy - v_xy^cmd|^2 / sigma)."""
     err = torch.sum((s.base_lin_vel[:, :2] - s.command[:, :2]) ** 2, dim=1)
     return torch.exp(-err / cfg.tracking_sigma)
+
+
+def reward_lin_vel_tracking_mean(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """exp(-|mean v_xy - v_xy^cmd|^2 / sigma_mean): the error of the mean planar velocity over the
+    last `RewardConfig.velocity_window` steps (`StepState.mean_lin_vel`), with
+    `RewardConfig.tracking_sigma_mean`."""
+    err = torch.sum((s.mean_lin_vel - s.command[:, :2]) ** 2, dim=1)
+    return torch.exp(-err / cfg.tracking_sigma_mean)
 
 
 def reward_ang_vel_tracking(s: StepState, cfg: RewardConfig) -> torch.Tensor:
@@ -347,6 +358,7 @@ def reward_orientation(s: StepState, cfg: RewardConfig) -> torch.Tensor:
 #: Every term, by name (= the field of `RewardTermWeights` that weights it).
 REWARD_TERMS: dict[str, RewardFn] = {
     "lin_vel_tracking": reward_lin_vel_tracking,
+    "lin_vel_tracking_mean": reward_lin_vel_tracking_mean,
     "ang_vel_tracking": reward_ang_vel_tracking,
     "joint_vel": reward_joint_vel,
     "joint_acc": reward_joint_acc,
