@@ -37,6 +37,19 @@ def test_a_run_keeps_its_colour_where_an_earlier_run_lacks_the_tag(tmp_path: Pat
     assert cfg.output.stat().st_size > 0
 
 
+def test_step_offsets_move_a_warm_started_run_beside_its_source(tmp_path: Path) -> None:
+    a = write_run(tmp_path / "a", {"episode/length": 1.0})
+    b = write_run(tmp_path / "b", {"episode/length": 2.0})
+    cfg = CurvesConfig(run_dirs=(a, b), labels=("A", "B"), tags=("episode/length",), smooth=1)
+    shifted = CurvesConfig(**{**cfg.__dict__, "step_offsets": (0, 5000)})
+    (plain,) = figure(cfg)[0].axes
+    (moved,) = figure(shifted)[0].axes
+    for before, after, offset in zip(plain.lines, moved.lines, (0, 0, 5000, 5000), strict=True):
+        np.testing.assert_array_equal(after.get_xdata(), before.get_xdata() + offset)
+    with pytest.raises(ValueError, match="1 step offsets for 2 runs"):
+        figure(CurvesConfig(**{**cfg.__dict__, "step_offsets": (3,)}))
+
+
 def test_read_scalars_reads_the_named_tags_present_or_every_tag(tmp_path: Path) -> None:
     run = write_run(tmp_path / "a", {"episode/length": 1.0, "reward/total": 2.0})
     named = read_scalars(run, ("reward/total", "reward/missing"))

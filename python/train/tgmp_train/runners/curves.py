@@ -50,6 +50,10 @@ class CurvesConfig:
     weight in the run's ``manifest.json`` (``config.env.rewards.weights``): the unweighted term
     (times the policy step where the run scales by it), comparable across arms that weight it
     differently. The panel titles say so."""
+    step_offsets: tuple[int, ...] = ()
+    """Env steps added to each run's axis, one per run (empty: none). A warm-started run
+    (``--runner.init-from``) counts its steps from 0: its source checkpoint's steps draw it beside
+    runs resumed from that checkpoint."""
 
 
 #: A reward term's scalar: ``reward/<term>`` per step or ``episode/reward_<term>`` per episode.
@@ -141,6 +145,9 @@ def figure(cfg: CurvesConfig) -> tuple[Any, dict[str, tuple[float, float]]]:
     labels = cfg.labels or tuple(d.name for d in cfg.run_dirs)
     if len(labels) != len(cfg.run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(cfg.run_dirs)} runs")
+    offsets = cfg.step_offsets or (0,) * len(cfg.run_dirs)
+    if len(offsets) != len(cfg.run_dirs):
+        raise ValueError(f"{len(offsets)} step offsets for {len(cfg.run_dirs)} runs")
     runs = [read_scalars(d, cfg.tags) for d in cfg.run_dirs]
     divided: set[str] = set()
     if cfg.per_weight:
@@ -151,10 +158,11 @@ def figure(cfg: CurvesConfig) -> tuple[Any, dict[str, tuple[float, float]]]:
     fig, axes = plt.subplots(1, cols, figsize=(4 * cols, 3.2), squeeze=False)
     summary = {}
     for ax, tag in zip(axes[0], tags, strict=False):
-        for k, (label, run) in enumerate(zip(labels, runs, strict=True)):
+        for k, (label, run, offset) in enumerate(zip(labels, runs, offsets, strict=True)):
             if tag not in run:
                 continue
             steps, values = run[tag]
+            steps = steps + offset
             width = max(1, min(cfg.smooth, len(values)))
             smooth = np.convolve(values, np.ones(width) / width, mode="valid")
             ax.plot(steps[width - 1 :], smooth, label=label, color=f"C{k}")
