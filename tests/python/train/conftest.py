@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO = Path(__file__).resolve().parents[3]
 SHARED_MOTIONS = REPO.parent / "shared" / "motions"
@@ -38,3 +39,13 @@ def kuavo():
     from tgmp_train.data.robot import RobotSpec
 
     return RobotSpec.from_urdf()
+
+
+@pytest.fixture
+def single_thread():
+    """Tiny tensors: one intra-op torch thread avoids oversubscribing a shared CPU (modules use it
+    with ``pytestmark = pytest.mark.usefixtures("single_thread")``)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

@@ -21,13 +21,7 @@ STATE = 64
 SCAN = 63
 
 
-@pytest.fixture(autouse=True)
-def _single_thread():
-    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def _terrain_states(height_scan: torch.Tensor, sign: float, generator: torch.Generator) -> torch.Tensor:

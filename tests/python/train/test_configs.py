@@ -48,13 +48,7 @@ SMALL_POLICY = PolicyConfig(actor_hidden_dims=(32,), critic_hidden_dims=(32,))
 SMALL_PPO = PPOConfig(num_steps_per_env=6, num_mini_batches=2, num_learning_epochs=1)
 
 
-@pytest.fixture(autouse=True)
-def _single_thread():
-    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import tgmp
 import torch
+from policy_steps import add_policy_step
 from tgmp_train.algorithms.amp import AMPConfig
 from tgmp_train.algorithms.checks import NonFiniteError, check_finite
 from tgmp_train.algorithms.ppo import PPO, PPOConfig, gaussian_kl, mirror_augment
@@ -15,14 +16,7 @@ from tgmp_train.runners.protocol import NUM_ACTIONS, PROPRIO_DIM, SCAN_DIM, SCAN
 from tgmp_train.storage.rollout import RolloutStorage
 from torch.distributions import Normal, kl_divergence
 
-
-@pytest.fixture(autouse=True)
-def _single_thread():
-    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def test_gae_matches_the_discounted_sum_of_td_errors() -> None:
@@ -115,16 +109,9 @@ def test_a_symmetric_update_measures_the_kl_on_the_rollout_rows() -> None:
     for _ in range(steps):
         proprio, scan = torch.randn(n, PROPRIO_DIM, generator=gen), torch.randn(n, SCAN_DIM, generator=gen)
         privileged = torch.randn(n, priv, generator=gen)
-        with torch.no_grad():
-            dist = ac.distribution(proprio, scan, privileged)
-            actions = dist.sample()
-            values = ac.evaluate(proprio, scan, privileged)
-        z = torch.zeros(n, 64)
-        storage.add(
-            proprio=proprio, height_scan=scan, privileged=privileged, expert_state=z, next_expert_state=z,
-            actions=actions, mean=dist.mean, std=dist.stddev, log_probs=dist.log_prob(actions).sum(-1),
-            values=values, rewards=torch.randn(n, generator=gen), dones=torch.zeros(n, dtype=torch.bool),
-        )  # fmt: skip
+        add_policy_step(
+            storage, ac, proprio, scan, privileged, lambda a: torch.randn(n, generator=gen), False
+        )
     storage.compute_returns(torch.zeros(n), 0.99, 0.95)
     batch = next(storage.mini_batches(1, 1, torch.Generator().manual_seed(1)))
     mirrored = mirror_augment(batch, ppo._torch_mirrors)
@@ -150,27 +137,8 @@ def _bandit_rollout(
         proprio = torch.randn(n, PROPRIO_DIM, generator=gen)
         scan = 0.1 * torch.randn(n, SCAN_DIM, generator=gen)
         priv = torch.zeros(n, 2)
-        with torch.no_grad():
-            dist = ac.distribution(proprio, scan, priv)
-            actions = dist.sample()
-            values = ac.evaluate(proprio, scan, priv)
         best = _best(proprio, target)
-        rewards = -(actions - best).square().mean(-1)
-        z = torch.zeros(n, 64)
-        storage.add(
-            proprio=proprio,
-            height_scan=scan,
-            privileged=priv,
-            expert_state=z,
-            next_expert_state=z,
-            actions=actions,
-            mean=dist.mean,
-            std=dist.stddev,
-            log_probs=dist.log_prob(actions).sum(-1),
-            values=values,
-            rewards=rewards,
-            dones=torch.ones(n, dtype=torch.bool),
-        )
+        add_policy_step(storage, ac, proprio, scan, priv, lambda a, b=best: -(a - b).square().mean(-1), True)
     storage.compute_returns(torch.zeros(n), 0.99, 0.95)
     with torch.no_grad():  # how good the deterministic policy is on fresh observations
         proprio = torch.randn(512, PROPRIO_DIM, generator=gen)

@@ -45,13 +45,7 @@ SMALL_PPO = PPOConfig(num_steps_per_env=8, num_mini_batches=2, num_learning_epoc
 SMALL_AMP = AMPConfig(learning_rate=1e-3, hidden_dims=(32,), scan_embed_dim=8)
 
 
-@pytest.fixture(autouse=True)
-def _single_thread():
-    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def _prior() -> CVAEPrior:

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 import tgmp
 import torch
+from policy_steps import add_policy_step
 from tgmp_train.algorithms.ppo import PPO, PPOConfig
 from tgmp_train.envs.observations import PRIVILEGED_DIM, privileged_term, scale_privileged
 from tgmp_train.modules.actor_critic import ActorCritic
@@ -18,13 +19,7 @@ from tgmp_train.storage.rollout import RolloutStorage
 DIMS = (PROPRIO_DIM, SCAN_SHAPE, PRIVILEGED_DIM, NUM_ACTIONS)
 
 
-@pytest.fixture(autouse=True)
-def _single_thread():
-    """Tiny tensors: one intra-op thread avoids oversubscribing a shared CPU."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")
 
 
 def _estimating(**kwargs) -> ActorCritic:
@@ -48,16 +43,9 @@ def _fill(ac: ActorCritic, storage: RolloutStorage, mixing: torch.Tensor, gen: t
         extras = torch.randn(n, PRIVILEGED_DIM, generator=gen)
         extras[:, :3] = _velocity(proprio, mixing)
         privileged = scale_privileged(extras).float()
-        with torch.no_grad():
-            dist = ac.distribution(proprio, scan, privileged)
-            actions = dist.sample()
-            values = ac.evaluate(proprio, scan, privileged)
-        z = torch.zeros(n, 64)
-        storage.add(
-            proprio=proprio, height_scan=scan, privileged=privileged, expert_state=z, next_expert_state=z,
-            actions=actions, mean=dist.mean, std=dist.stddev, log_probs=dist.log_prob(actions).sum(-1),
-            values=values, rewards=torch.randn(n, generator=gen), dones=torch.zeros(n, dtype=torch.bool),
-        )  # fmt: skip
+        add_policy_step(
+            storage, ac, proprio, scan, privileged, lambda a: torch.randn(n, generator=gen), False
+        )
     storage.compute_returns(torch.zeros(n), 0.99, 0.95)
 
 
