@@ -44,7 +44,7 @@ def test_a_missing_recipe_lists_the_shipped_ones() -> None:
 
 
 def test_the_assisted_recipe_is_its_base_plus_the_campaign_flags(tmp_path: Path) -> None:
-    """`walk_flat_assist` equals `walk_flat` with the flags the README gives the assisted arm."""
+    """`walk_flat_assist` equals `walk_flat` with the flags docs/walking_campaign.md gives the assisted arm."""
     stiff_kp = "300 200 400 500 400 150 300 200 400 500 400 150 30 30 30 20 10 10 10 30 30 30 20 10 10 10"
     stiff_kd = "10 8 10 12 8 6 10 8 10 12 8 6 3 3 3 3 3 3 3 3 3 3 3 3 3 3"
     flags = (
@@ -61,7 +61,7 @@ def test_the_assisted_recipe_is_its_base_plus_the_campaign_flags(tmp_path: Path)
 
 
 def test_the_tracking_recipe_is_the_assisted_one_plus_s6_and_s7s_flags(tmp_path: Path) -> None:
-    """`walk_flat_track` equals `walk_flat_assist` with the flags the README gives S6 and S7."""
+    """`walk_flat_track` equals `walk_flat_assist` with the flags docs/walking_campaign.md gives S6 and S7."""
     flags = (
         "--env.assist.level-step 0.02 --env.assist.lower-error 1.0 --env.rewards.weights.ang-vel-tracking 6.0"
     ).split()
