@@ -6,10 +6,10 @@
 #   2. prints the MuJoCo Warp backend's control steps/s beside mujoco.rollout at 1,024 / 4,096 /
 #      8,192 worlds on flat and on the training grid (benchmarks/bench_warp.py),
 #   3. measures the training loop's samples/s at the same sizes (3 iterations each),
-#   4. trains the walking campaign's line (recipe walk_flat_track) on the warp backend for the rest
-#      of the time, starting from the committed milestone models/walk_flat_s7b (which its curriculum
-#      has brought to assistance level 0: the policy on its own, on the deployed gains), with a
-#      checkpoint every 5 iterations, then plots its curves.
+#   4. trains the walking campaign's line (recipe walk_flat_t11 with the velocity estimator, as
+#      T19) on the warp backend for the rest of the time, starting from the committed milestone
+#      models/walk_flat_t19 (the policy on its own, on the deployed gains), with a checkpoint every
+#      5 iterations, then plots its curves.
 # Everything goes to OUT (the first argument, else $OUT, else gpu_out): gpu_run.log,
 # bench_warp.json, train_speed.json, run/ (TensorBoard, checkpoints, manifest.json), curves.png.
 #
@@ -56,7 +56,8 @@ speeds="{}"
 for n in "${sizes[@]}"; do
   (($(left) > 120)) || break
   dir="$out/train_speed/$n"
-  timeout "$(($(left) / 4))" "${cli[@]}" train-policy --recipe walk_flat_track --env.num-envs "$n" --env.sim.backend warp \
+  timeout "$(($(left) / 4))" "${cli[@]}" train-policy --recipe walk_flat_t11 --policy.velocity-estimator 256 128 \
+    --env.num-envs "$n" --env.sim.backend warp \
     --env.sim.warp-device "$device" --runner.device "$torch_device" --runner.max-iterations 3 \
     --runner.no-tensorboard --runner.log-dir "$dir" || echo "N = $n stopped (time or error)"
   if [[ -f "$dir/manifest.json" ]]; then
@@ -71,13 +72,13 @@ echo "== training run ($(left) s left)"
 seconds=$(($(left) - 45))
 if ((seconds > 60)); then
   # The milestone's environment state is for 512 robots: start the networks from it (init-from)
-  # and the assistant at the milestone's level (0: off), rather than resuming its environment.
-  timeout --signal INT "$seconds" "${cli[@]}" train-policy --recipe walk_flat_track --env.num-envs "$envs" \
-    --env.sim.backend warp --env.sim.warp-device "$device" --runner.device "$torch_device" \
-    --env.assist.level 0.0 --runner.init-from models/walk_flat_s7b --runner.save-interval 5 \
+  # with the recipe's assistant level (0: off), rather than resuming its environment.
+  timeout --signal INT "$seconds" "${cli[@]}" train-policy --recipe walk_flat_t11 --policy.velocity-estimator 256 128 \
+    --env.num-envs "$envs" --env.sim.backend warp --env.sim.warp-device "$device" --runner.device "$torch_device" \
+    --runner.init-from models/walk_flat_t19 --runner.save-interval 5 \
     --runner.log-dir "$out/run" || echo "training stopped at the time limit (checkpoints every 5 iterations)"
   "${cli[@]}" curves --run-dirs "$out/run" --output "$out/curves.png" \
-    --tags episode/length reward/lin_vel_tracking reward/gait_contact assist/level perf/steps_per_second \
+    --tags episode/length reward/lin_vel_tracking reward/ang_vel_tracking loss/estimation perf/steps_per_second \
     || echo "no curves (no events written)"
 else
   echo "no time left to train"

@@ -76,3 +76,20 @@ def test_a_recipe_whose_bases_loop_is_refused(tmp_path: Path) -> None:
     (tmp_path / "b.toml").write_text(f'base = "{tmp_path / "a.toml"}"\n[ppo]\nnum_mini_batches = 2\n')
     with pytest.raises(ValueError, match="bases return"):
         load_recipe(str(tmp_path / "a.toml"), TrainPolicyConfig)
+
+
+def test_the_t_line_recipe_is_the_tracking_one_plus_the_campaign_flags(tmp_path: Path) -> None:
+    """`walk_flat_t11` equals `walk_flat_track` with the flags docs/walking_campaign.md gives
+    T11-T20 (`$t8 $m $pin`, less the machine's threads and checkpoint count)."""
+    flags = (
+        "--env.rewards.tracking-sigma 0.1 --ppo.entropy-coef 0.001 --env.rewards.gait-still-stance "
+        "--policy.max-noise-std 0.4 --ppo.min-learning-rate 2e-5 --env.rewards.gait-stride "
+        "--env.commands.turn-lin-vel-x 0.0 0.1 "
+        "--env.commands.flat-modes forward forward backward backward turn_left turn_right "
+        "--env.commands.lin-vel-y 0.0 0.0 --ppo.min-learning-rate 3e-5 --ppo.max-learning-rate 3e-5 "
+        "--ppo.learning-rate 3e-5 --env.assist.level 0.0"
+    ).split()
+    log = ["--runner.log-dir", str(tmp_path)]
+    line = parse(["train-policy", "--recipe", "walk_flat_t11", *log])
+    assert line == parse(["train-policy", "--recipe", "walk_flat_track", *flags, *log])
+    assert line != parse(["train-policy", "--recipe", "walk_flat_track", *log])
