@@ -44,7 +44,8 @@ def test_a_missing_recipe_lists_the_shipped_ones() -> None:
 
 
 def test_the_assisted_recipe_is_its_base_plus_the_campaign_flags(tmp_path: Path) -> None:
-    """`walk_flat_assist` equals `walk_flat` with the flags docs/walking_campaign.md gives the assisted arm."""
+    """`walk_flat_assist` equals `walk_flat` with the flags docs/walking_campaign.md gives the
+    assisted arm."""
     stiff_kp = "300 200 400 500 400 150 300 200 400 500 400 150 30 30 30 20 10 10 10 30 30 30 20 10 10 10"
     stiff_kd = "10 8 10 12 8 6 10 8 10 12 8 6 3 3 3 3 3 3 3 3 3 3 3 3 3 3"
     flags = (
