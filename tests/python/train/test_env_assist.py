@@ -204,3 +204,64 @@ def test_at_level_one_the_helped_gains_hold_a_zero_action_robot_up() -> None:
         assert not terminated.any()
     assert env.assist.level == 1.0 and bool((env.base_height > 0.8).all())
     env.close()
+
+
+def test_a_mode_limited_wrench_helps_those_robots_only_and_its_curriculum_counts_them() -> None:
+    quat = torch.tensor([[1.0, 0.0, 0.0, 0.0]] * 3, dtype=torch.float64)
+    ang_vel = torch.tensor([[0.1, 0.2, 0.3]] * 3, dtype=torch.float64)
+    lin_vel = torch.zeros((3, 3), dtype=torch.float64)
+    command = torch.tensor([[-0.3, 0.0, 0.0]] * 3, dtype=torch.float64)
+    args = (quat, ang_vel, lin_vel, command, torch.zeros(3, dtype=torch.float64))
+    assist = Assist(AssistConfig(level=0.5, modes=("backward",), window_steps=1, lower_error=0.2))
+    full_force, full_torque = assist.wrench(*args)
+    helped = torch.tensor([True, False, True])
+    force, torque = assist.wrench(*args, helped)
+    np.testing.assert_array_equal(force[helped], full_force[helped])
+    np.testing.assert_array_equal(torque[helped], full_torque[helped])
+    assert full_force[1].any() and not force[1].any() and not torque[1].any()
+    # The helped robots track within 0.1 m/s, the other is 1 m/s off: the window sees 0.1.
+    error = torch.tensor([0.1, 1.0, 0.1], dtype=torch.float64)
+    log = assist.record(error, torch.zeros(3, dtype=torch.bool), helped)
+    assert log["assist/window_error"] == pytest.approx(0.1) and assist.level == pytest.approx(0.45)
+    # A window with no helped robot moves nothing: it waits for one.
+    log = assist.record(error, torch.zeros(3, dtype=torch.bool), torch.zeros(3, dtype=torch.bool))
+    assert assist.level == pytest.approx(0.45)
+
+
+def test_mode_limited_help_is_refused_with_gain_help_or_an_unknown_mode() -> None:
+    with pytest.raises(ValueError, match="modes must name modes"):
+        AssistConfig(level=0.5, modes=("sideways",))
+    with pytest.raises(ValueError, match="leave kp and kd empty"):
+        AssistConfig(level=0.5, modes=("backward",), kd=(3.0,) * 26)
+
+
+def test_in_mujoco_a_backward_only_assistant_holds_up_the_robots_told_to_walk_backward() -> None:
+    """Zero action on the deployed gains, 12 robots drawn forward, backward or a stand: MuJoCo's
+    physics keeps the backward robots (a negative forward command, the draws' own record) within
+    0.1 rad of upright for a second under the tilt PD, while the rest, unhelped, tip past 0.45
+    rad as every robot does without the assistant."""
+    cfg = EnvConfig(
+        num_envs=12,
+        terrain=TerrainConfig(kinds=("flat",)),
+        domain_rand=DomainRandConfig(enabled=False),
+        assist=AssistConfig(level=1.0, modes=("backward",), kv_propel=0.0, kv_yaw=0.0),
+    )
+    cfg.commands.flat_modes = ("forward", "backward")
+    cfg.commands.standing_fraction = 0.25
+    cfg.sim.nthread = 2
+    cfg.termination.joint_limit_margin = 10.0
+    env = KuavoEnv(cfg)
+    env.reset()
+    backward = (env.commands[:, 0] < 0.0).numpy()
+    standing = (env.commands == 0.0).all(dim=1).numpy()
+    assert backward.any() and (~backward).any() and standing.any()
+    worst, helped = np.zeros(12), np.zeros(12, dtype=bool)
+    for _ in range(int(round(1.0 / env.dt))):
+        _, _, terminated, _, _ = env.step(torch.zeros(12, 26))
+        helped |= env.assist_torque.abs().sum(dim=1).numpy() > 0.0
+        angle = np.arccos(np.clip(-env.projected_gravity[:, 2].numpy(), -1.0, 1.0))
+        worst = np.where(terminated.numpy(), np.inf, np.maximum(worst, angle))
+    np.testing.assert_array_equal(helped, backward)
+    assert np.all(worst[backward] < 0.1), worst
+    assert np.all(worst[~backward] > 0.45), worst
+    env.close()

@@ -19,6 +19,10 @@ at level ``k``:
   base's yaw, its magnitude capped at ``k max_propel``; no vertical force, so the legs carry
   the weight.
 
+With `AssistConfig.modes` the wrench helps only the robots whose flat-tile command is of those
+modes (say backward, for a policy that walks forward on its own), and the curriculum below counts
+those robots only.
+
 Optionally (`AssistConfig.kp`, `AssistConfig.kd`) the joints' PD gains are helped too: at level
 ``k`` they are the deployed gains plus ``k`` times the way to stiffer ones, with which the robot
 stands on PD alone; the curriculum then hands it over to the gains the robot runs.
@@ -68,6 +72,7 @@ class Assist:
         lin_vel_world: torch.Tensor,
         command: torch.Tensor,
         yaw: torch.Tensor,
+        helped: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The force and torque on each base at the current level (torch, on the inputs' device).
 
@@ -77,6 +82,7 @@ class Assist:
             lin_vel_world: (N, 3) base linear velocity, world frame, m/s.
             command: (N, 3) [v_x, v_y, w_z] in the base's heading frame.
             yaw: (N,) base yaw, rad.
+            helped: (N,) bool, the robots the wrench acts on (`AssistConfig.modes`); None: all.
 
         Returns:
             force (N, 3) in N and torque (N, 3) in N m, world frame.
@@ -100,7 +106,8 @@ class Assist:
         push = push * torch.clamp(cfg.max_propel / torch.clamp(norm, min=1e-12), max=1.0)
         force = zeros.clone()
         force[:, :2] = push
-        return k * force, k * torque
+        scale = k if helped is None else k * helped.to(force.dtype)[:, None]
+        return scale * force, scale * torque
 
     def gains(self, kp: np.ndarray, kd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The policy joints' PD gains at the current level, from the deployed ``kp``, ``kd``
@@ -112,12 +119,16 @@ class Assist:
             kd = kd + self.level * (np.asarray(self.cfg.kd) - kd)
         return kp, kd
 
-    def record(self, velocity_error: torch.Tensor, terminated: torch.Tensor) -> dict[str, float]:
+    def record(
+        self, velocity_error: torch.Tensor, terminated: torch.Tensor, helped: torch.Tensor | None = None
+    ) -> dict[str, float]:
         """Counts one policy step of N robots and moves the level at the end of a window.
 
         Args:
             velocity_error: (N,) |v_xy - v_xy^cmd| of each robot, m/s.
             terminated: (N,) whether each robot's episode ended in a termination this step.
+            helped: (N,) bool, the robots the wrench acts on (`AssistConfig.modes`): the window
+                counts these only; None: all.
 
         Returns:
             For the log (every step, so that per-iteration means are the figures): the level and
@@ -125,11 +136,13 @@ class Assist:
         """
         if self.cfg.level == 0.0:
             return {"assist/level": self.level}
+        if helped is not None:
+            velocity_error, terminated = velocity_error[helped], terminated[helped]
         self._error_sum += float(torch.sum(velocity_error))
         self._terminations += int(torch.sum(terminated))
         self._samples += velocity_error.numel()
         self._steps += 1
-        if self._steps >= self.cfg.window_steps:
+        if self._steps >= self.cfg.window_steps and self._samples:
             error = self._error_sum / self._samples
             rate = self._terminations / self._samples
             cfg = self.cfg

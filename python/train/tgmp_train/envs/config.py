@@ -532,6 +532,12 @@ class AssistConfig:
     """... and at most this share of the window's robot steps ended in a termination."""
     raise_terminations: float = 0.008
     """Raise the level (up to the start level) when more than this share did."""
+    modes: tuple[str, ...] = ()
+    """Flat-tile command modes (of `FLAT_MODES`) whose robots the wrench helps, say
+    ``("backward",)`` to teach one gait to a policy that walks the others on its own; empty: every
+    robot. With modes, robots drawn a stand and robots on traversal tiles get no help, and the
+    curriculum's window counts the helped robots only. The gain help acts on every robot's model
+    variant, so it cannot be limited to some robots: `kp` and `kd` must then be empty."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.level <= 1.0:
@@ -552,6 +558,15 @@ class AssistConfig:
             raise ValueError(
                 "AssistConfig needs 0 <= lower_terminations <= raise_terminations, got "
                 f"{self.lower_terminations} and {self.raise_terminations}"
+            )
+        self.modes = tuple(self.modes)
+        unknown = sorted(set(self.modes) - set(FLAT_MODES))
+        if unknown:
+            raise ValueError(f"AssistConfig.modes must name modes of {FLAT_MODES}, got {unknown}")
+        if self.modes and (self.kp or self.kd):
+            raise ValueError(
+                "AssistConfig.modes helps some robots with the wrench only; the gain help (kp, kd) "
+                "acts on every robot's model variant: leave kp and kd empty (--env.assist.kp --env.assist.kd)"
             )
 
 

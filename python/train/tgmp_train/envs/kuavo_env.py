@@ -200,6 +200,9 @@ class KuavoEnv:
         self.assist = Assist(cfg.assist, active=not self.evaluation)
         self.assist_force = torch.zeros((n, 3), **f64)
         self.assist_torque = torch.zeros((n, 3), **f64)
+        self._assist_helped: torch.Tensor | None = None
+        """(N,) bool: the robots the assistant's wrench acted on this step (`AssistConfig.modes`);
+        None when it helps every robot."""
         self._gain_level: float | None = None
         self._apply_assist_gains()
         self.feet_air_time = torch.zeros((n, 2), **f64)
@@ -284,7 +287,7 @@ class KuavoEnv:
         s.terminated = terminated
         reward = self._rewards(s, log)
         velocity_error = torch.linalg.vector_norm(self.base_lin_vel[:, :2] - self.commands[:, :2], dim=1)
-        log.update(self.assist.record(velocity_error, terminated))
+        log.update(self.assist.record(velocity_error, terminated, self._assist_helped))
         self._apply_assist_gains()
         expert = self._expert_state()
         info["expert_state_next"] = self._tensor(expert)
@@ -402,8 +405,17 @@ class KuavoEnv:
         self._ctrl[:, :, self._head_act] = self._head_target
         self.targets[:] = new_targets
         self.pushes.update(self.episode_time)
+        self._assist_helped = None
+        if self.cfg.assist.modes:
+            traversal = self._tiles.traversal[self.tile]
+            self._assist_helped = self.command_generator.in_modes(self.cfg.assist.modes, traversal)
         self.assist_force, self.assist_torque = self.assist.wrench(
-            self.base_quat, self.base_ang_vel, self.base_lin_vel_world, self.commands, self.base_yaw
+            self.base_quat,
+            self.base_ang_vel,
+            self.base_lin_vel_world,
+            self.commands,
+            self.base_yaw,
+            self._assist_helped,
         )
         # Only the base is ever pushed: the other bodies' rows stay zero from the allocation.
         self._xfrc[:, :, self.layout.base_body, :3] = (self.pushes.force + self.assist_force)[:, None]
