@@ -80,3 +80,28 @@ def test_traversal_tiles_walk_forward_at_a_drawn_speed() -> None:
 def test_bad_command_settings_are_refused_naming_the_field(fields: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         CommandConfig(**fields)
+
+
+def test_a_commands_mode_read_off_it_is_the_mode_it_was_drawn_in() -> None:
+    """`in_modes` reads a mode off the command; on 20,000 draws with stands it agrees with the
+    generator's record of each draw (`flat_mode`, a stand being of no mode), and it reads
+    hand-written commands (the walking evaluation's) and traversal tiles as documented."""
+    cfg = CommandConfig(standing_fraction=0.2, turn_lin_vel_x=(0.0, 0.1), lin_vel_y=(0.0, 0.0))
+    gen = CommandGenerator(cfg, N, 0.02, np.random.default_rng(3))
+    flat = torch.zeros(N, dtype=torch.bool)
+    gen.resample(torch.arange(N), flat)
+    names = np.array(cfg.flat_modes)[gen.flat_mode.numpy()]
+    stand = np.all(gen.commands.numpy() == 0.0, axis=1)
+    for name in cfg.flat_modes:
+        np.testing.assert_array_equal(gen.in_modes((name,), flat).numpy(), (names == name) & ~stand)
+    both = gen.in_modes(("forward", "backward"), flat).numpy()
+    np.testing.assert_array_equal(both, np.isin(names, ["forward", "backward"]) & ~stand)
+    hand = CommandGenerator(cfg, 5, 0.02, np.random.default_rng(0))
+    hand.commands[:] = torch.tensor(
+        [[0.5, 0.0, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.0, 0.5], [0.0, 0.0, -0.5], [0.0, 0.0, 0.0]]
+    )
+    on_flat = torch.zeros(5, dtype=torch.bool)
+    assert hand.in_modes(("backward",), on_flat).tolist() == [0, 1, 0, 0, 0]
+    assert hand.in_modes(("turn_left", "forward"), on_flat).tolist() == [1, 0, 1, 0, 0]
+    traversal = torch.tensor([True, True, False, False, False])
+    assert hand.in_modes(("forward", "backward"), traversal).tolist() == [0, 0, 0, 0, 0]

@@ -43,8 +43,6 @@ class CommandGenerator:
         """(N, 3) the current commands, base frame (m/s, m/s, rad/s)."""
         self.flat_mode = torch.zeros(num_envs, dtype=torch.int64, device=device)
         """(N,) index into `cfg.flat_modes` of each robot's last flat-tile draw."""
-        self.standing = torch.zeros(num_envs, dtype=torch.bool, device=device)
-        """(N,) whether each robot's last draw was a stand (a zero command on a flat tile)."""
         self.timer = torch.zeros(num_envs, dtype=torch.float64, device=device)
         """(N,) seconds until the next flat-tile resampling."""
 
@@ -80,20 +78,29 @@ class CommandGenerator:
         self.commands[ids, 1] = torch.where(traversal, zero, torch.where(stand, zero, flat_vy))
         self.commands[ids, 2] = torch.where(traversal, zero, torch.where(stand, zero, flat_wz))
         self.flat_mode[ids] = mode
-        self.standing[ids] = stand & ~traversal
         self.timer[ids] = cfg.resample_time
 
     def in_modes(self, modes: tuple[str, ...], traversal: torch.Tensor) -> torch.Tensor:
-        """(N,) bool: robots on flat tiles whose last draw was one of ``modes`` (names of
-        `CommandConfig.flat_modes`) and not a stand.
+        """(N,) bool: robots on flat tiles whose current command is of one of ``modes`` (names of
+        `FLAT_MODES`), read off the command as `resample` draws them: backward v_x < 0, forward
+        v_x > 0 with no yaw rate, turn left w_z > 0, turn right w_z < 0; a stand (all zero) is
+        of none. A command written by hand (the walking evaluation's) is read the same way.
 
         Args:
             modes: Mode names.
             traversal: (N,) whether each robot's tile is a traversal tile.
         """
-        chosen = [i for i, name in enumerate(self.cfg.flat_modes) if name in modes]
-        index = torch.tensor(chosen, dtype=self.flat_mode.dtype, device=self.device)
-        return torch.isin(self.flat_mode, index) & ~self.standing & ~traversal
+        vx, wz = self.commands[:, 0], self.commands[:, 2]
+        of_mode = {
+            "forward": (vx > 0.0) & (wz == 0.0),
+            "backward": vx < 0.0,
+            "turn_left": wz > 0.0,
+            "turn_right": wz < 0.0,
+        }
+        chosen = torch.zeros_like(traversal)
+        for name in modes:
+            chosen = chosen | of_mode[name]
+        return chosen & ~traversal
 
     def update(self, traversal: torch.Tensor, heading_error: torch.Tensor) -> None:
         """One policy step: traversal tiles steer towards the tile heading, flat tiles whose timer

@@ -535,8 +535,9 @@ class AssistConfig:
     modes: tuple[str, ...] = ()
     """Flat-tile command modes (of `FLAT_MODES`) whose robots the wrench helps, say
     ``("backward",)`` to teach one gait to a policy that walks the others on its own; empty: every
-    robot. With modes, robots drawn a stand and robots on traversal tiles get no help, and the
-    curriculum's window counts the helped robots only. The gain help acts on every robot's model
+    robot. A robot's mode is read off its current command (`CommandGenerator.in_modes`: backward
+    v_x < 0, ...); a stand and a traversal tile get no help, and the curriculum's window counts
+    the helped robots only. The gain help acts on every robot's model
     variant, so it cannot be limited to some robots: `kp` and `kd` must then be empty."""
 
     def __post_init__(self) -> None:
