@@ -8,6 +8,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+import torch
 from scipy.spatial.transform import Rotation
 from tgmp_train.data.gmr import save_gmr_pickle
 from tgmp_train.data.motion import Motion
@@ -92,6 +93,34 @@ def test_standing_frames_and_retargeting_glitches_are_dropped() -> None:
     assert np.all(np.abs(kept.qd) < 10.0)
 
 
+def test_time_reversed_frames_are_the_frames_of_the_motion_played_backwards() -> None:
+    walk = turning_walk(pitch_rate=0.5)
+    backwards = Motion(
+        fps=FPS, root_pos=walk.root_pos[::-1], root_quat=walk.root_quat[::-1], dof_pos=walk.dof_pos[::-1]
+    )
+    both = ReferenceFrames.from_motions([walk], 0.0, 10.0, 3.0, time_reversed=True)
+    oracle = ReferenceFrames.from_motions([backwards], 0.0, 10.0, 3.0)
+    assert both.num_frames == 2 * oracle.num_frames == 160
+    for name in ("tilt_quat", "lin_vel", "ang_vel", "q", "qd"):
+        forward = getattr(ReferenceFrames.from_motions([walk], 0.0, 10.0, 3.0), name)
+        np.testing.assert_allclose(getattr(both, name)[:80], forward, err_msg=name)
+        np.testing.assert_allclose(
+            getattr(both, name)[80:], getattr(oracle, name)[::-1], atol=1e-9, err_msg=name
+        )
+    # Played backwards, the walk retreats along its heading at its speed.
+    assert np.all(both.lin_vel[81:-1, 0] < -0.59)
+
+
+def test_a_speed_cap_keeps_the_slower_frames() -> None:
+    slow, fast = turning_walk(), turning_walk()
+    fast.root_pos[:, :2] *= 2.0  # the same circle at twice the radius: twice the speed
+    kept = ReferenceFrames.from_motions([slow, fast], 0.25, 10.0, 3.0, max_speed=0.9)
+    assert kept.num_frames == 80
+    np.testing.assert_allclose(np.linalg.norm(kept.lin_vel[1:-1, :2], axis=1), SPEED, atol=1e-3)
+    with pytest.raises(ReferenceInitError, match="moves at 0.7-0.9 m/s"):
+        ReferenceFrames.from_motions([slow], 0.7, 10.0, 3.0, max_speed=0.9)
+
+
 def test_bad_reference_settings_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="fraction must lie in"):
         ReferenceInitConfig(motions=(tmp_path / "a.pkl",), fraction=1.5)
@@ -99,6 +128,8 @@ def test_bad_reference_settings_are_refused(tmp_path: Path) -> None:
         ReferenceInitConfig(fraction=0.5)
     with pytest.raises(ValueError, match="max_ang_vel must be >= 0"):
         ReferenceInitConfig(max_ang_vel=float("nan"))
+    with pytest.raises(ValueError, match=r"max_speed \(0.2\) must be >= min_speed \(0.25\)"):
+        ReferenceInitConfig(max_speed=0.2)
     with pytest.raises(ReferenceInitError, match="at least one motion"):
         ReferenceFrames.from_motions([], 0.0, 10.0, 3.0)
     with pytest.raises(ReferenceInitError, match="no frame of the 1 motion"):
@@ -113,14 +144,19 @@ def walk_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def reference_env(
-    walk_file: Path, fraction: float, num_envs: int = 8, evaluation: bool = False, match_command: bool = False
+    walk_file: Path,
+    fraction: float,
+    num_envs: int = 8,
+    evaluation: bool = False,
+    match_command: bool = False,
+    time_reversed: bool = False,
 ) -> KuavoEnv:
     cfg = EnvConfig(
         num_envs=num_envs,
         terrain=TerrainConfig(kinds=("flat", "stairs_up")),
         domain_rand=DomainRandConfig(enabled=False),
         reference_init=ReferenceInitConfig(
-            motions=(walk_file,), fraction=fraction, match_command=match_command
+            motions=(walk_file,), fraction=fraction, match_command=match_command, time_reversed=time_reversed
         ),
     )
     cfg.sim.nthread = 1
@@ -184,3 +220,24 @@ def test_robots_started_mid_stride_on_flat_tiles_are_commanded_to_walk_on(walk_f
     assert not np.allclose(drawn.commands[~traversal].numpy(), matched.commands[~traversal].numpy())
     drawn.close()
     matched.close()
+
+
+def test_robots_started_in_a_reversed_frame_are_commanded_to_walk_backward(walk_file: Path) -> None:
+    env = reference_env(walk_file, fraction=1.0, num_envs=48, match_command=True, time_reversed=True)
+    flat = ~env.grid.tiles.traversal[env.tile.numpy()]
+    forward = env.base_lin_vel[flat, 0].numpy()
+    backward = forward < 0.0
+    # The turning walk at 0.6 m/s, played either way; commands follow the frame, clipped to the
+    # backward range's end (-0.5 m/s).
+    assert 4 <= int(backward.sum()) <= int(flat.sum()) - 4
+    np.testing.assert_allclose(np.abs(forward), SPEED, atol=0.01)
+    low = env.cfg.commands.lin_vel_x[0]
+    np.testing.assert_allclose(env.commands[flat, 0], np.clip(forward, low, None), atol=0.01)
+    assert low > -SPEED and np.all(env.commands[flat, 0].numpy()[backward] == low)
+    # A fifth of a second on, the reversed starts still move backward (their momentum), the others forward.
+    zero = torch.zeros((env.num_envs, 26))
+    for _ in range(int(round(0.2 / env.dt))):
+        env.step(zero)
+    moved = env.base_lin_vel[flat, 0].numpy()
+    assert np.median(moved[backward]) < 0.0 < np.median(moved[~backward])
+    env.close()

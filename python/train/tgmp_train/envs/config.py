@@ -472,6 +472,15 @@ class ReferenceInitConfig:
     min_speed: float = 0.25
     """Only frames whose base moves at least this fast horizontally are start states, m/s (0: all
     frames; the default keeps the walking and drops the standing of start-walk-stop clips)."""
+    max_speed: float = float("inf")
+    """Only frames whose base moves at most this fast horizontally are start states, m/s (the default
+    keeps every speed; a lower one keeps the start and stop of a clip and its slower walks)."""
+    time_reversed: bool = False
+    """Every kept frame also enters time-reversed: the same pose with the joint and base velocities
+    negated, the state of the motion played backwards. A forward walk then also gives start states of a
+    backward one (human backward walking is close to forward walking run in reverse: Thorstensson
+    1986, Grasso et al. 1998); with `match_command` a reversed frame's robot is commanded backward at
+    the frame's speed."""
     max_joint_vel: float = 10.0
     """A frame is kept only if no joint moves faster than this towards either neighbouring frame, rad/s
     (drops retargeting glitches)."""
@@ -492,6 +501,10 @@ class ReferenceInitConfig:
         for name in ("min_speed", "max_joint_vel", "max_ang_vel"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"ReferenceInitConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.max_speed >= self.min_speed:
+            raise ValueError(
+                f"ReferenceInitConfig.max_speed ({self.max_speed}) must be >= min_speed ({self.min_speed})"
+            )
         self.motions = tuple(Path(p) for p in self.motions)
 
 

@@ -57,24 +57,33 @@ class ReferenceFrames:
 
     @classmethod
     def from_motions(
-        cls, motions: list[Motion], min_speed: float, max_joint_vel: float, max_ang_vel: float
+        cls,
+        motions: list[Motion],
+        min_speed: float,
+        max_joint_vel: float,
+        max_ang_vel: float,
+        max_speed: float = float("inf"),
+        time_reversed: bool = False,
     ) -> ReferenceFrames:
         """The frames of ``motions`` that move and that move smoothly.
 
-        A frame is kept when its horizontal base speed is at least ``min_speed`` and, towards both
-        neighbours, no joint moves faster than ``max_joint_vel`` and the base turns no faster than
-        ``max_ang_vel``: retargeted clips have single-frame glitches (the base yawed 60 degrees
-        and back), whose poses and finite-difference velocities are no state of a walk. Velocities
-        are central differences (one-sided at the ends) at each motion's rate.
+        A frame is kept when its horizontal base speed lies in [``min_speed``, ``max_speed``] and,
+        towards both neighbours, no joint moves faster than ``max_joint_vel`` and the base turns no
+        faster than ``max_ang_vel``: retargeted clips have single-frame glitches (the base yawed 60
+        degrees and back), whose poses and finite-difference velocities are no state of a walk.
+        Velocities are central differences (one-sided at the ends) at each motion's rate.
 
         Args:
             motions: Robot motions with at least two frames each.
             min_speed: Smallest horizontal base speed, m/s (0 keeps the standing frames too).
             max_joint_vel: Largest joint speed towards either neighbour, rad/s.
             max_ang_vel: Largest base turn rate towards either neighbour, rad/s.
+            max_speed: Largest horizontal base speed, m/s.
+            time_reversed: Append every kept frame time-reversed (velocities negated): the frames of
+                the motions played backwards (`ReferenceInitConfig.time_reversed`).
 
         Returns:
-            The kept frames of all motions, in order.
+            The kept frames of all motions, in order, then (``time_reversed``) their reversed copies.
 
         Raises:
             ReferenceInitError: No motion, a motion of one frame, or no frame kept.
@@ -85,13 +94,16 @@ class ReferenceFrames:
         for k, motion in enumerate(motions):
             if motion.num_frames < 2:
                 raise ReferenceInitError(f"motion {k} has {motion.num_frames} frame; velocities need two")
-            parts.append(_frames(motion, min_speed, max_joint_vel, max_ang_vel))
+            parts.append(_frames(motion, min_speed, max_speed, max_joint_vel, max_ang_vel))
         tilt, lin, ang, q, qd = (np.concatenate(column) for column in zip(*parts, strict=True))
         if q.shape[0] == 0:
             raise ReferenceInitError(
-                f"no frame of the {len(motions)} motion(s) moves at {min_speed} m/s or more with joints "
-                f"under {max_joint_vel} rad/s and the base turning under {max_ang_vel} rad/s"
+                f"no frame of the {len(motions)} motion(s) moves at {min_speed}-{max_speed} m/s with "
+                f"joints under {max_joint_vel} rad/s and the base turning under {max_ang_vel} rad/s"
             )
+        if time_reversed:
+            tilt, q = np.concatenate([tilt, tilt]), np.concatenate([q, q])
+            lin, ang, qd = (np.concatenate([v, -v]) for v in (lin, ang, qd))
         return cls(tilt, lin, ang, q, qd)
 
     @classmethod
@@ -104,7 +116,9 @@ class ReferenceFrames:
             ReferenceInitError: As :meth:`from_motions`.
         """
         motions = [load_motion(path, robot)[0] for path in cfg.motions]
-        return cls.from_motions(motions, cfg.min_speed, cfg.max_joint_vel, cfg.max_ang_vel)
+        return cls.from_motions(
+            motions, cfg.min_speed, cfg.max_joint_vel, cfg.max_ang_vel, cfg.max_speed, cfg.time_reversed
+        )
 
     def place(self, frames: np.ndarray, heading: np.ndarray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Frames ``frames`` turned to the world headings ``heading``.
@@ -123,7 +137,7 @@ class ReferenceFrames:
 
 
 def _frames(
-    motion: Motion, min_speed: float, max_joint_vel: float, max_ang_vel: float
+    motion: Motion, min_speed: float, max_speed: float, max_joint_vel: float, max_ang_vel: float
 ) -> tuple[FloatArray, ...]:
     """(tilt quat, heading-frame lin vel, base-frame ang vel, q, qd) of the frames kept."""
     dt, n = motion.dt, motion.num_frames
@@ -140,7 +154,8 @@ def _frames(
     ang = (rot[prev].inv() * rot[nxt]).as_rotvec() / ((nxt - prev) * dt)[:, None]
     joint_step = np.abs(np.diff(motion.dof_pos, axis=0)).max(axis=1) / dt
     turn_step = (rot[:-1].inv() * rot[1:]).magnitude() / dt
-    keep = np.linalg.norm(vel[:, :2], axis=1) >= min_speed
+    speed = np.linalg.norm(vel[:, :2], axis=1)
+    keep = (speed >= min_speed) & (speed <= max_speed)
     for step, limit in ((joint_step, max_joint_vel), (turn_step, max_ang_vel)):
         keep &= (np.r_[step[0], step] <= limit) & (np.r_[step, step[-1]] <= limit)
     return tilt[keep], lin[keep], ang[keep], motion.dof_pos[keep], motion.dof_vel()[keep]
