@@ -1,8 +1,10 @@
 """The command probe on real MuJoCo rollouts: a standing robot (stiff legs, zero action) answers
-no command, and the counterfactual's halves differ only in what their policy input shows."""
+no command, the counterfactual's halves differ only in what their policy input shows, and reference
+starts go both ways."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +12,10 @@ import pytest
 import tgmp
 import torch
 from stiff_legs import stiffen_legs
+from tgmp_train.data.gmr import save_gmr_pickle
+from tgmp_train.data.motion import Motion
 from tgmp_train.envs import EnvConfig
-from tgmp_train.eval.command_probe import ProbeConfig, counterfactual, probe_env, sweep
+from tgmp_train.eval.command_probe import ProbeConfig, counterfactual, probe_env, reference_starts, sweep
 from tgmp_train.eval.walking import start_poses
 
 
@@ -78,3 +82,33 @@ def test_the_shown_half_sees_its_command_and_a_blind_policy_scores_both_halves_a
     assert "lin_vel_tracking" in out and out["lin_vel_tracking"][0] > 0.0
     with pytest.raises(ValueError, match="--seen"):
         counterfactual(ProbeConfig(policy=Path("unused.pt")), blind, _env())
+
+
+def test_reference_starts_split_by_the_direction_of_the_frame(tmp_path: Path) -> None:
+    """Robots started in a straight 0.4 m/s walk, as it is and played backwards: each direction is
+    commanded at its frame's speed and, with stiff legs and zero action, coasts that way for the
+    first second; a trial too short for the last window is refused."""
+    frames, fps, speed = 60, 50.0, 0.4
+    t = np.arange(frames) / fps
+    pos = np.stack([speed * t, np.zeros_like(t), np.full_like(t, 0.85)], axis=1)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (frames, 1))
+    q = np.tile(np.asarray(EnvConfig().robot.q0), (frames, 1))
+    walk = tmp_path / "walk.pkl"
+    save_gmr_pickle(Motion(fps=fps, root_pos=pos, root_quat=quat, dof_pos=q), walk)
+    cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(), trials=12, duration=3.5, starts=(walk,))
+    result = reference_starts(cfg, lambda proprio, scan: torch.zeros(proprio.shape[0], 26), _env())
+    assert set(result) == {"forward", "backward"}
+    assert result["forward"]["robots"] + result["backward"]["robots"] == 24
+    for name, sign in (("forward", 1.0), ("backward", -1.0)):
+        r = result[name]
+        assert r["robots"] >= 3 and r["command"] == pytest.approx(sign * speed, abs=0.01)
+        assert sign * r["0-1 s"] > 0.05
+        assert set(r) == {"robots", "command", "up", "0-1 s", "1-3 s", "3-end s"}
+    with pytest.raises(ValueError, match="--duration must exceed 3"):
+        reference_starts(
+            dataclasses.replace(cfg, duration=2.0), lambda p, s: torch.zeros(p.shape[0], 26), _env()
+        )
+    with pytest.raises(ValueError, match="set --starts"):
+        reference_starts(
+            dataclasses.replace(cfg, starts=()), lambda p, s: torch.zeros(p.shape[0], 26), _env()
+        )

@@ -13,10 +13,17 @@ every robot at rest at q0 facing +x):
   reward prefers what `seen` makes the policy do (a policy stuck below its command is then an
   optimisation problem, not a reward problem).
 
+- **reference starts** (`--starts MOTION...`): every robot starts in a walking frame of the motions,
+  as it is or played backwards (`ReferenceInitConfig.time_reversed`), and is commanded to walk on
+  at the frame's speed; per direction, the share that stays up and the mean forward velocity over
+  the windows 0-1 s, 1-3 s and 3 s to the end: whether the policy walks on from a gait it is put
+  in, or brakes out of it.
+
 `--noise` adds the checkpoint's own Gaussian action noise (its ``log_std``), so the probe sees the
 stochastic policy that trains instead of the mean action that is deployed. Run:
 
     python -m tgmp_train.eval.command_probe --policy runs/walk/model_500.pt --seen 1.0 --noise
+    python -m tgmp_train.eval.command_probe --policy runs/walk/model_500.pt --sweep --starts walk.pkl
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ import torch
 import tyro
 
 from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.envs.config import ReferenceInitConfig
 from tgmp_train.eval import walking
 from tgmp_train.eval.policies import PolicyFn, load_policy
 from tgmp_train.runners.on_policy import load_checkpoint
@@ -54,6 +62,11 @@ class ProbeConfig:
     """Seconds per trial."""
     noise: bool = False
     """Add the checkpoint's action noise (the training policy) instead of the mean action."""
+    starts: tuple[Path, ...] = ()
+    """Robot motion files of the reference-start probe (GMR ``.pkl`` or Leju ``.csv``; none: no
+    probe); it runs 2 x `trials` robots."""
+    starts_max_speed: float = 0.6
+    """Fastest frame the reference-start probe starts a robot in, m/s (`ReferenceInitConfig.max_speed`)."""
     seed: int = 1
     """Seed of the environment and of the action noise."""
     threads: int = 2
@@ -65,9 +78,11 @@ class ProbeConfig:
 LIMIT_SHARE = 0.999
 
 
-def probe_env(cfg: ProbeConfig, num_envs: int, env: EnvConfig | None) -> KuavoEnv:
+def probe_env(
+    cfg: ProbeConfig, num_envs: int, env: EnvConfig | None, reference: ReferenceInitConfig | None = None
+) -> KuavoEnv:
     """The walking evaluation's environment (`walking.env_config`) with `num_envs` robots; `env`
-    replaces the run's environment when given."""
+    replaces the run's environment when given, `reference` its (switched off) reference starts."""
     eval_cfg = walking.WalkingEvalConfig(
         policy=cfg.policy, trials=1, duration=cfg.duration, seed=cfg.seed, threads=cfg.threads
     )
@@ -75,6 +90,8 @@ def probe_env(cfg: ProbeConfig, num_envs: int, env: EnvConfig | None) -> KuavoEn
         eval_cfg = dataclasses.replace(eval_cfg, env=env, env_from_run=False)
     env_cfg = walking.env_config(eval_cfg)
     env_cfg.num_envs = num_envs
+    if reference is not None:
+        env_cfg.reference_init = reference
     return KuavoEnv(env_cfg)
 
 
@@ -182,6 +199,84 @@ def counterfactual(
     return out
 
 
+#: Windows of the reference-start probe, s from the start (None: to the end of the trial).
+START_WINDOWS: tuple[tuple[float, float | None], ...] = ((0.0, 1.0), (1.0, 3.0), (3.0, None))
+
+
+def reference_starts(
+    cfg: ProbeConfig,
+    policy: PolicyFn,
+    env: EnvConfig | None = None,
+    noise_std: torch.Tensor | None = None,
+) -> dict[str, dict[str, float]]:
+    """Robots started in the walking frames of `cfg.starts`, forward or played backwards, commanded
+    at the frame's speed (`ReferenceInitConfig.match_command`), run for `cfg.duration`.
+
+    Returns:
+        For ``forward`` and ``backward`` (the sign of the frame's speed): ``robots``, the mean
+        ``command`` (m/s), ``up`` (share up at the end), and per window of `START_WINDOWS` the mean
+        forward velocity of the robots up to the window's end (``"0-1 s"`` and so on; NaN when
+        none was).
+
+    Raises:
+        ValueError: `cfg.starts` is empty or the trial is shorter than the last window's start.
+    """
+    if not cfg.starts:
+        raise ValueError("reference starts: set --starts, the motion files to start the robots in")
+    if cfg.duration <= START_WINDOWS[-1][0]:
+        raise ValueError(
+            f"reference starts: --duration must exceed {START_WINDOWS[-1][0]} s, got {cfg.duration}"
+        )
+    reference = ReferenceInitConfig(
+        motions=cfg.starts,
+        fraction=1.0,
+        max_speed=cfg.starts_max_speed,
+        time_reversed=True,
+        match_command=True,
+    )
+    n = 2 * cfg.trials
+    sim = probe_env(cfg, n, env, reference)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    obs = sim.reset()
+    cmd = sim.commands.clone()
+    steps = int(round(cfg.duration / sim.dt))
+    bounds = [
+        (int(round(a / sim.dt)), steps if b is None else int(round(b / sim.dt))) for a, b in START_WINDOWS
+    ]
+    alive = np.ones(n, dtype=bool)
+    means = np.zeros((len(bounds), n))
+    up_through = np.ones((len(bounds), n), dtype=bool)
+    for k in range(steps):
+        with torch.no_grad():
+            actions = policy(obs.proprio, obs.height_scan)
+        if noise_std is not None:
+            actions = actions + noise_std * torch.randn(actions.shape, generator=gen)
+        obs, _, terminated, _, _ = sim.step(actions)
+        sim.commands[:] = cmd
+        alive &= ~terminated.cpu().numpy()
+        vx = sim.base_lin_vel[:, 0].cpu().numpy()
+        for w, (lo, hi) in enumerate(bounds):
+            if lo <= k < hi:
+                means[w] += vx / (hi - lo)
+                up_through[w] &= alive
+    sim.close()
+    forward = cmd[:, 0].cpu().numpy()
+    out = {}
+    for name, rows in (("forward", forward > 0.0), ("backward", forward < 0.0)):
+        up = rows & alive
+        result = {
+            "robots": float(rows.sum()),
+            "command": float(forward[rows].mean()) if rows.any() else float("nan"),
+            "up": float(up.sum() / rows.sum()) if rows.any() else float("nan"),
+        }
+        for w, (lo, hi) in enumerate(START_WINDOWS):
+            label = f"{lo:g}-{'end' if hi is None else f'{hi:g}'} s"
+            kept = rows & up_through[w]
+            result[label] = float(means[w][kept].mean()) if kept.any() else float("nan")
+        out[name] = result
+    return out
+
+
 def main() -> None:
     """Command-line entry point: prints the sweep and the counterfactual."""
     cfg = tyro.cli(ProbeConfig)
@@ -199,6 +294,14 @@ def main() -> None:
         )
         for name, (a, b) in counterfactual(cfg, policy, noise_std=noise_std).items():
             print(f"  {name:22s} {a:+10.4f} {b:+10.4f}  diff {b - a:+.4f}")
+    if cfg.starts:
+        print(f"reference starts, {what}: robots started mid-walk, commanded at the frame's speed")
+        for name, result in reference_starts(cfg, policy, noise_std=noise_std).items():
+            windows = ", ".join(f"{k} v_x {v:+.3f}" for k, v in result.items() if k.endswith(" s"))
+            print(
+                f"  {name}: {result['robots']:.0f} robots, command {result['command']:+.2f} m/s, "
+                f"up {result['up']:.0%}, {windows}"
+            )
 
 
 if __name__ == "__main__":
