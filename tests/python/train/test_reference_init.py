@@ -100,10 +100,10 @@ def test_time_reversed_frames_are_the_frames_of_the_motion_played_backwards() ->
     )
     both = ReferenceFrames.from_motions([walk], 0.0, 10.0, 3.0, time_reversed=True)
     oracle = ReferenceFrames.from_motions([backwards], 0.0, 10.0, 3.0)
+    forward = ReferenceFrames.from_motions([walk], 0.0, 10.0, 3.0)
     assert both.num_frames == 2 * oracle.num_frames == 160
     for name in ("tilt_quat", "lin_vel", "ang_vel", "q", "qd"):
-        forward = getattr(ReferenceFrames.from_motions([walk], 0.0, 10.0, 3.0), name)
-        np.testing.assert_allclose(getattr(both, name)[:80], forward, err_msg=name)
+        np.testing.assert_allclose(getattr(both, name)[:80], getattr(forward, name), err_msg=name)
         np.testing.assert_allclose(
             getattr(both, name)[80:], getattr(oracle, name)[::-1], atol=1e-9, err_msg=name
         )

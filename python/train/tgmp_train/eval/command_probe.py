@@ -29,6 +29,7 @@ stochastic policy that trains instead of the mean action that is deployed. Run:
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,7 +38,7 @@ import tgmp
 import torch
 import tyro
 
-from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.envs import EnvConfig, EnvObs, KuavoEnv
 from tgmp_train.envs.config import ReferenceInitConfig
 from tgmp_train.eval import walking
 from tgmp_train.eval.policies import PolicyFn, load_policy
@@ -100,6 +101,36 @@ def checkpoint_noise(path: Path) -> torch.Tensor:
     return torch.exp(load_checkpoint(path)["actor_critic"]["log_std"]).float()
 
 
+def _steps(
+    env: KuavoEnv,
+    policy: PolicyFn,
+    obs: EnvObs,
+    cfg: ProbeConfig,
+    noise_std: torch.Tensor | None,
+    shown_input: torch.Tensor | None = None,
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Steps `env` from `obs` for `cfg.duration` under `policy` (Gaussian action noise of
+    `noise_std` when given, seeded by `cfg.seed`; the command input replaced by `shown_input` when
+    given), holding the commands it starts with; yields each step's index and which robots have
+    stayed up so far."""
+    gen = torch.Generator().manual_seed(cfg.seed)
+    cmd = env.commands.clone()
+    alive = np.ones(env.num_envs, dtype=bool)
+    for k in range(int(round(cfg.duration / env.dt))):
+        proprio = obs.proprio
+        if shown_input is not None:
+            proprio = proprio.clone()
+            proprio[:, tgmp.HISTORY_DIM] = shown_input.to(proprio.dtype)
+        with torch.no_grad():
+            actions = policy(proprio, obs.height_scan)
+        if noise_std is not None:
+            actions = actions + noise_std * torch.randn(actions.shape, generator=gen)
+        obs, _, terminated, _, _ = env.step(actions)
+        env.commands[:] = cmd
+        alive &= ~terminated.cpu().numpy()
+        yield k, alive
+
+
 def _run(
     cfg: ProbeConfig,
     policy: PolicyFn,
@@ -118,13 +149,10 @@ def _run(
     """
     n = commanded.size
     env = probe_env(cfg, n, env_cfg)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    cmd = torch.zeros((n, 3), dtype=torch.float64, device=env.sim_device)
-    cmd[:, 0] = torch.as_tensor(commanded)
-    env.commands[:] = cmd
+    env.commands[:] = 0.0
+    env.commands[:, 0] = torch.as_tensor(commanded, device=env.sim_device)
     obs = env.place(np.arange(n), *walking.start_poses(env))
     # The policy input holds the command times the observation builder's scale (tgmp-core's).
-    index = tgmp.HISTORY_DIM
     shown_input = torch.as_tensor(shown * env.observation.builder.config["command_scale"][0])
     steps = int(round(cfg.duration / env.dt))
     settle = int(round(walking.WalkingEvalConfig.settle / env.dt))
@@ -132,16 +160,8 @@ def _run(
     vx = np.zeros(n)
     limited = np.zeros(n)
     leg_limits = torch.as_tensor(env.layout.effort_limits[:12], device=env.sim_device)
-    for k in range(steps):
-        proprio = obs.proprio.clone()
-        proprio[:, index] = shown_input.to(proprio.dtype)
-        with torch.no_grad():
-            actions = policy(proprio, obs.height_scan)
-        if noise_std is not None:
-            actions = actions + noise_std * torch.randn(actions.shape, generator=gen)
-        obs, _, terminated, _, _ = env.step(actions)
-        env.commands[:] = cmd
-        alive &= ~terminated.cpu().numpy()
+    for k, up in _steps(env, policy, obs, cfg, noise_std, shown_input):
+        alive = up
         if k >= settle:
             vx += env.base_lin_vel[:, 0].cpu().numpy() / (steps - settle)
             at_limit = torch.any(env.tau[:, :12].abs() >= LIMIT_SHARE * leg_limits, dim=1)
@@ -234,45 +254,27 @@ def reference_starts(
         time_reversed=True,
         match_command=True,
     )
-    n = 2 * cfg.trials
-    sim = probe_env(cfg, n, env, reference)
-    gen = torch.Generator().manual_seed(cfg.seed)
+    sim = probe_env(cfg, 2 * cfg.trials, env, reference)
     obs = sim.reset()
-    cmd = sim.commands.clone()
+    forward = sim.commands[:, 0].cpu().numpy().copy()
     steps = int(round(cfg.duration / sim.dt))
-    bounds = [
-        (int(round(a / sim.dt)), steps if b is None else int(round(b / sim.dt))) for a, b in START_WINDOWS
-    ]
-    alive = np.ones(n, dtype=bool)
-    means = np.zeros((len(bounds), n))
-    up_through = np.ones((len(bounds), n), dtype=bool)
-    for k in range(steps):
-        with torch.no_grad():
-            actions = policy(obs.proprio, obs.height_scan)
-        if noise_std is not None:
-            actions = actions + noise_std * torch.randn(actions.shape, generator=gen)
-        obs, _, terminated, _, _ = sim.step(actions)
-        sim.commands[:] = cmd
-        alive &= ~terminated.cpu().numpy()
-        vx = sim.base_lin_vel[:, 0].cpu().numpy()
-        for w, (lo, hi) in enumerate(bounds):
-            if lo <= k < hi:
-                means[w] += vx / (hi - lo)
-                up_through[w] &= alive
+    # Per step: every robot's forward velocity and whether it has stayed up so far.
+    vx, up = np.zeros((steps, sim.num_envs)), np.zeros((steps, sim.num_envs), dtype=bool)
+    for k, alive in _steps(sim, policy, obs, cfg, noise_std):
+        vx[k], up[k] = sim.base_lin_vel[:, 0].cpu().numpy(), alive
     sim.close()
-    forward = cmd[:, 0].cpu().numpy()
     out = {}
     for name, rows in (("forward", forward > 0.0), ("backward", forward < 0.0)):
-        up = rows & alive
         result = {
             "robots": float(rows.sum()),
             "command": float(forward[rows].mean()) if rows.any() else float("nan"),
-            "up": float(up.sum() / rows.sum()) if rows.any() else float("nan"),
+            "up": float(up[-1][rows].mean()) if rows.any() else float("nan"),
         }
-        for w, (lo, hi) in enumerate(START_WINDOWS):
-            label = f"{lo:g}-{'end' if hi is None else f'{hi:g}'} s"
-            kept = rows & up_through[w]
-            result[label] = float(means[w][kept].mean()) if kept.any() else float("nan")
+        for a, b in START_WINDOWS:
+            lo, hi = int(round(a / sim.dt)), steps if b is None else int(round(b / sim.dt))
+            kept = rows & up[hi - 1]
+            label = f"{a:g}-{'end' if b is None else f'{b:g}'} s"
+            result[label] = float(vx[lo:hi, kept].mean()) if kept.any() else float("nan")
         out[name] = result
     return out
 
