@@ -10,7 +10,7 @@ import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
 from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
-from tgmp_train.envs.rewards import gait_stance, gait_stride_rate
+from tgmp_train.envs.rewards import feet_neutral_xy, gait_stance, gait_stride_rate
 
 KINDS = TerrainConfig().kinds
 
@@ -128,6 +128,28 @@ def test_the_stride_reference_takes_its_rate_from_the_clock_and_the_urdf() -> No
     env.reset()
     _, reward, *_ = env.step(torch.zeros(2, 26))
     assert torch.isfinite(reward).all()
+    env.close()
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5])
+def test_the_feet_in_the_heading_frame_at_q0_are_the_urdf_s_neutral_placement(yaw: float) -> None:
+    """MuJoCo's sole sensors of a robot placed at q0 with a yaw, in the heading frame, against
+    tgmp's forward kinematics of the URDF (the `feet_placement` term's neutral point)."""
+    cfg = small_config(("flat",), domain_rand=DomainRandConfig(enabled=False))
+    with pytest.raises(ValueError, match="need a gait clock"):
+        cfg.rewards.weights.feet_placement = 1.0
+        KuavoEnv(cfg)
+    cfg.gait_period_steps = 40
+    env = KuavoEnv(cfg)
+    q0 = np.asarray(cfg.robot.q0)
+    neutral = feet_neutral_xy(env.robot_spec, q0)
+    assert neutral[0, 1] > 0.05 and neutral[1, 1] < -0.05  # left foot on +y, right on -y
+    np.testing.assert_allclose(env.feet_neutral_xy.numpy(), neutral)
+    quat = np.array([[np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]] * 2)
+    env.place(np.arange(2), np.array([[1.0, -2.0, 1.2], [0.0, 3.0, 1.2]]), quat, np.stack([q0, q0]))
+    feet = env.feet_xy().numpy()
+    np.testing.assert_allclose(feet, np.stack([neutral, neutral]), atol=1e-6)
+    assert env.stance_seconds == pytest.approx(cfg.rewards.stance_fraction * 40 * env.dt)
     env.close()
 
 

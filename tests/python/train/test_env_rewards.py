@@ -94,8 +94,13 @@ def constructed_state() -> StepState:
         # swing, right stance: its right foot is in the air out of turn).
         gait_phase=np.array([0.25, 0.7]),
         q0=np.zeros(26),
+        # Robot 0's left sole 0.15 m ahead of the base and 0.1 m to its left, as it lands; robot
+        # 1's feet at their neutral places.
+        feet_xy=np.array([[[0.15, 0.1], [-0.3, -0.1]], [[0.0, 0.1], [0.0, -0.1]]]),
+        feet_neutral_xy=np.array([[0.0, 0.1], [0.0, -0.1]]),
     )
-    return StepState(**{name: torch.from_numpy(value) for name, value in values.items()})
+    tensors = {name: torch.from_numpy(value) for name, value in values.items()}
+    return StepState(**tensors, stance_seconds=0.4)
 
 
 #: Thresholds the hand values below assume (set explicitly: the defaults may change).
@@ -107,6 +112,8 @@ CFG = RewardConfig(
     tracking_sigma_mean=0.01,
     base_height_target=0.8,
     soft_joint_limit=1.0,
+    placement_sigma=0.0025,
+    placement_min_air_time=0.1,
 )
 
 # Hand-computed values for robot 0 (robot 1 in comments where it matters).
@@ -153,6 +160,9 @@ EXPECTED_ROBOT0 = {
     "gait_joint_ref": (lambda e: math.exp(-2.0 * e) - 0.2 * min(e, 0.5))(
         math.sqrt(0.7**2 + 0.1**2 + 6 * (0.25 * math.sin(math.pi * 0.2 / 0.45)) ** 2)
     ),
+    # the left foot lands after 0.5 s; asked for (0, 0.1) + 0.4 / 2 * (1.0, -0.1) = (0.2, 0.08),
+    # it lands at (0.15, 0.1): 0.05^2 + 0.02^2 = 0.0029 m^2 off; the right foot is in the air
+    "feet_placement": math.exp(-0.0029 / 0.0025),
 }
 
 
@@ -188,6 +198,29 @@ def test_terms_at_rest() -> None:
     assert value["feet_air_time"] == 0.0
     assert value["single_stance"] == 0.0
     assert value["orientation"] == pytest.approx(math.sin(1.2) ** 2)
+    # Robot 1's left foot lands on its neutral place on a zero command.
+    assert value["feet_placement"] == 1.0
+
+
+def test_feet_placement_pays_steps_not_contact_flicker_and_needs_its_inputs() -> None:
+    s = constructed_state()
+    # Robot 0's left foot was in the air for 0.05 s only: a flicker within its stance.
+    flicker = dataclasses.replace(s, touchdown_air_time=torch.tensor([[0.05, 0.0], [0.6, 0.0]]))
+    assert REWARD_TERMS["feet_placement"](flicker, CFG).tolist() == [0.0, 1.0]
+    # A backward command asks for the landing behind the neutral place: robot 1 commanded -0.5 m/s
+    # lands 0.1 m behind it (0.4 s / 2 * 0.5).
+    behind = dataclasses.replace(
+        s,
+        command=torch.tensor([[1.0, -0.1, 0.5], [-0.5, 0.0, 0.0]], dtype=torch.float64),
+        feet_xy=torch.tensor([[[0.15, 0.1], [-0.3, -0.1]], [[-0.1, 0.1], [0.0, -0.1]]], dtype=torch.float64),
+    )
+    assert float(REWARD_TERMS["feet_placement"](behind, CFG)[1]) == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ValueError, match="feet_placement needs StepState.feet_xy"):
+        REWARD_TERMS["feet_placement"](dataclasses.replace(s, stance_seconds=None), CFG)
+    with pytest.raises(ValueError, match="placement_sigma"):
+        RewardConfig(placement_sigma=0.0)
+    with pytest.raises(ValueError, match="placement_min_air_time"):
+        RewardConfig(placement_min_air_time=-0.1)
 
 
 def test_the_foothold_terms_share_one_rust_call_per_state_and_thresholds(monkeypatch) -> None:

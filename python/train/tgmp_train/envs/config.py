@@ -374,6 +374,14 @@ class RewardTermWeights:
     distance of the leg joints from the clock's reference (q0, plus hip, knee and ankle pitch
     flexed by `gait_joint_amplitude` over a foot's swing; humanoid-gym's reference-joint term;
     0 = off)."""
+    feet_placement: float = term(0.0, "reg")
+    """Opt-in, not in the paper, needs the gait clock: at each touchdown after at least
+    `RewardConfig.placement_min_air_time` in the air, exp(-|p_xy - p*_xy|^2 /
+    `RewardConfig.placement_sigma`) with p_xy the sole centre relative to the base in the
+    heading frame and p*_xy its place at q0 plus half a stance duration times the commanded
+    planar velocity (Raibert's foot placement: a stance foot that lands there passes under the
+    hip at the commanded speed, as far in front as it ends behind; a backward command asks for a
+    landing behind the hip; 0 = off)."""
 
 
 @dataclass
@@ -417,6 +425,11 @@ class RewardConfig:
     """Part of each foot's gait phase scheduled for stance (the `gait_contact` and `swing_height` terms)."""
     swing_height: float = 0.08
     """Sole height above the terrain the `swing_height` term asks of a swinging foot, m."""
+    placement_sigma: float = 0.0025
+    """Denominator of the `feet_placement` exponential, m^2 (a 5 cm miss keeps exp(-1) of it)."""
+    placement_min_air_time: float = 0.1
+    """Time in the air before a touchdown that the `feet_placement` term pays for, s (a foot's
+    contact that flickers within a stance is no step)."""
     gait_joint_amplitude: float = 0.25
     """Peak hip-pitch flexion of the `gait_joint_ref` reference in mid-swing, rad (the knee flexes
     twice as much, the ankle as much as the hip)."""
@@ -436,6 +449,12 @@ class RewardConfig:
         if not self.velocity_window >= 1:
             raise ValueError(
                 f"RewardConfig.velocity_window must be >= 1 policy step, got {self.velocity_window}"
+            )
+        if not self.placement_sigma > 0.0:
+            raise ValueError(f"RewardConfig.placement_sigma must be > 0 m^2, got {self.placement_sigma}")
+        if not self.placement_min_air_time > 0.0:
+            raise ValueError(
+                f"RewardConfig.placement_min_air_time must be > 0 s, got {self.placement_min_air_time}"
             )
         if not self.tracking_sigma_mean > 0.0:
             raise ValueError(f"RewardConfig.tracking_sigma_mean must be > 0, got {self.tracking_sigma_mean}")

@@ -55,7 +55,7 @@ from tgmp_train.envs.observations import (
 from tgmp_train.envs.pushes import PushSchedule
 from tgmp_train.envs.randomization import make_variants, set_policy_gains
 from tgmp_train.envs.reference_init import ReferenceFrames
-from tgmp_train.envs.rewards import StepState, compute_rewards, gait_stride_rate
+from tgmp_train.envs.rewards import StepState, compute_rewards, feet_neutral_xy, gait_stride_rate
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 from tgmp_train.envs.terrain_grid import TerrainGrid
@@ -128,20 +128,28 @@ class KuavoEnv:
         self.expert_builder = self.robot_spec.state_builder
         self.scanner = tgmp.HeightScanner()
         weights = cfg.rewards.weights
-        gait_terms = (weights.gait_contact, weights.swing_height, weights.gait_joint_ref)
+        gait_terms = (
+            weights.gait_contact,
+            weights.swing_height,
+            weights.gait_joint_ref,
+            weights.feet_placement,
+        )
         if cfg.gait_period_steps == 0 and any(w != 0.0 for w in gait_terms):
             raise ValueError("the gait reward terms need a gait clock: set EnvConfig.gait_period_steps")
         self.observation = ObservationPath(
             self.num_envs, np.asarray(cfg.robot.q0, dtype=np.float64), cfg.gait_period_steps
         )
         self.gait_stride_rate: float | None = None
+        stance = cfg.rewards.stance_fraction * cfg.gait_period_steps * self.dt
+        self.stance_seconds = stance if cfg.gait_period_steps > 0 else None
         if cfg.rewards.gait_stride:
             if cfg.gait_period_steps == 0:
                 raise ValueError(
                     "RewardConfig.gait_stride needs a gait clock: set EnvConfig.gait_period_steps"
                 )
-            stance = cfg.rewards.stance_fraction * cfg.gait_period_steps * self.dt
             self.gait_stride_rate = gait_stride_rate(self.robot_spec, np.asarray(cfg.robot.q0), stance)
+        neutral = feet_neutral_xy(self.robot_spec, np.asarray(cfg.robot.q0))
+        self.feet_neutral_xy = torch.as_tensor(neutral, dtype=torch.float64, device=self.sim_device)
         self._terrain_floor = self.grid.terrain.bounds[0][2]
         self._foot = tgmp.FootGeometry.kuavo()
         ri = cfg.reference_init
@@ -589,6 +597,17 @@ class KuavoEnv:
             gait_phase=self.gait_phase,
             gait_stride_rate=self.gait_stride_rate,
             q0=self.q0,
+            feet_xy=self.feet_xy(),
+            feet_neutral_xy=self.feet_neutral_xy,
+            stance_seconds=self.stance_seconds,
+        )
+
+    def feet_xy(self) -> torch.Tensor:
+        """(N, 2, 2) the sole centres (left, right) relative to the base in the heading frame, m."""
+        rel = self.sole_pos[:, :, :2] - self.base_pos[:, None, :2]
+        cos, sin = torch.cos(self.base_yaw)[:, None], torch.sin(self.base_yaw)[:, None]
+        return torch.stack(
+            [cos * rel[..., 0] + sin * rel[..., 1], cos * rel[..., 1] - sin * rel[..., 0]], dim=2
         )
 
     # ---------------------------------------------------------------------------------- resets

@@ -63,6 +63,11 @@ class StepState:
         gait_stride_rate: the stride's hip-pitch sweep per m/s of forward command, as the sine of
             the angle (half a stance duration over the leg length, s/m); None when
             `RewardConfig.gait_stride` is off (see `gait_stride_rate`).
+        feet_xy: (N, 2, 2) the sole centres (left, right) relative to the base in the heading
+            frame (x along the base's yaw), m (None only in states built without it).
+        feet_neutral_xy: (2, 2) the same at q0 for a base at rest (`feet_neutral_xy`), m (None
+            only in states built without it).
+        stance_seconds: a foot's stance duration of the gait clock, s; None without a clock.
     """
 
     base_lin_vel: torch.Tensor
@@ -93,6 +98,9 @@ class StepState:
     q0: torch.Tensor
     gait_phase: torch.Tensor | None = None
     gait_stride_rate: float | None = None
+    feet_xy: torch.Tensor | None = None
+    feet_neutral_xy: torch.Tensor | None = None
+    stance_seconds: float | None = None
     _foothold: dict[tuple[float, float], tuple[torch.Tensor, torch.Tensor]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -344,6 +352,26 @@ def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     return torch.exp(-2.0 * err) - 0.2 * torch.clamp(err, max=0.5)
 
 
+def feet_neutral_xy(robot: RobotSpec, q0: np.ndarray) -> np.ndarray:
+    """`StepState.feet_neutral_xy` for a robot: (2, 2) the planar sole centres (left, right) in
+    the root frame at the policy-joint pose q0 (tgmp forward kinematics of the URDF)."""
+    return robot.end_effector_positions(np.asarray(q0)[None])[0, :2, :2].copy()
+
+
+def reward_feet_placement(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """sum_feet 1[touchdown after >= placement_min_air_time] exp(-|p_xy - p*_xy|^2 /
+    placement_sigma), p*_xy = feet_neutral_xy + stance_seconds / 2 * v_xy^cmd (Raibert's foot
+    placement, heading frame)."""
+    if s.feet_xy is None or s.feet_neutral_xy is None or s.stance_seconds is None:
+        raise ValueError(
+            "feet_placement needs StepState.feet_xy, feet_neutral_xy and stance_seconds (a gait clock)"
+        )
+    target = s.feet_neutral_xy[None] + 0.5 * s.stance_seconds * s.command[:, None, :2]
+    err = torch.sum((s.feet_xy - target) ** 2, dim=2)
+    landed = s.touchdown_air_time >= cfg.placement_min_air_time
+    return torch.sum(torch.exp(-err / cfg.placement_sigma) * landed, dim=1)
+
+
 def reward_base_height(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """(h - base_height_target)^2 of the base's height above the terrain under it, m^2 (the
     error capped at 1 m, so a base above a gap costs a bounded amount)."""
@@ -379,6 +407,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "gait_contact": reward_gait_contact,
     "swing_height": reward_swing_height,
     "gait_joint_ref": reward_gait_joint_ref,
+    "feet_placement": reward_feet_placement,
 }
 
 
