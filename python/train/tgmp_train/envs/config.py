@@ -425,8 +425,8 @@ class RewardConfig:
     """Part of each foot's gait phase scheduled for stance (the `gait_contact` and `swing_height` terms)."""
     swing_height: float = 0.08
     """Sole height above the terrain the `swing_height` term asks of a swinging foot, m."""
-    placement_sigma: float = 0.0025
-    """Denominator of the `feet_placement` exponential, m^2 (a 5 cm miss keeps exp(-1) of it)."""
+    placement_sigma: float = 0.01
+    """Denominator of the `feet_placement` exponential, m^2 (a 10 cm miss keeps exp(-1) of it)."""
     placement_min_air_time: float = 0.1
     """Time in the air before a touchdown that the `feet_placement` term pays for, s (a foot's
     contact that flickers within a stance is no step)."""
