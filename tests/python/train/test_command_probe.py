@@ -14,8 +14,16 @@ import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.data.gmr import save_gmr_pickle
 from tgmp_train.data.motion import Motion
-from tgmp_train.envs import EnvConfig
-from tgmp_train.eval.command_probe import ProbeConfig, counterfactual, probe_env, reference_starts, sweep
+from tgmp_train.envs import EnvConfig, KuavoEnv
+from tgmp_train.envs.rewards import LEG_STRIDE
+from tgmp_train.eval.command_probe import (
+    ProbeConfig,
+    counterfactual,
+    landings,
+    probe_env,
+    reference_starts,
+    sweep,
+)
 from tgmp_train.eval.walking import start_poses
 
 
@@ -31,8 +39,36 @@ def test_a_standing_robot_answers_no_command() -> None:
     cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(0.0, -0.3, 0.5), trials=2, duration=3.0)
     result = sweep(cfg, lambda proprio, scan: torch.zeros(proprio.shape[0], 26), _env())
     assert set(result) == {0.0, -0.3, 0.5}
-    for vx, up, limited in result.values():
-        assert up == 1.0 and abs(vx) < 0.05 and limited == 0.0
+    for vx, up, limited, landing in result.values():
+        # It never lifts a foot: no landing to place.
+        assert up == 1.0 and abs(vx) < 0.05 and limited == 0.0 and np.isnan(landing)
+
+
+def test_a_dropped_robot_lands_its_feet_where_the_urdf_puts_them() -> None:
+    """Two stiff-legged robots dropped 10 cm with one leg swung forward 0.2 rad about the hip and
+    the other back: each foot's landing, as the probe counts it, against tgmp's forward kinematics
+    of the pose (relative to the q0 place), and only once per foot, after its fall."""
+    cfg = _env()
+    cfg.num_envs = 2
+    env = KuavoEnv(cfg)
+    pos, quat, q = start_poses(env)
+    q = q.copy()
+    q[0, :6] += 0.2 * LEG_STRIDE[:6]  # the left hip flexed: the left foot forward
+    q[1, :6] -= 0.2 * LEG_STRIDE[:6]  # extended: back
+    pos = pos.copy()
+    pos[:, 2] += 0.1
+    env.place(np.arange(2), pos, quat, q)
+    expected = env.robot_spec.end_effector_positions(q)[:, :2, 0] - env.feet_neutral_xy[None, :, 0].numpy()
+    assert expected[0, 0] > 0.1 and expected[1, 0] < -0.1
+    hold = torch.as_tensor((q - np.asarray(cfg.robot.q0)) / cfg.robot.action_scale, dtype=torch.float32)
+    seen = np.zeros((2, 2), dtype=int)
+    for _ in range(40):
+        env.step(hold)
+        x, step = landings(env)
+        seen += step
+        np.testing.assert_allclose(x[step], expected[step], atol=0.01)
+    np.testing.assert_array_equal(seen, 1)
+    env.close()
 
 
 @pytest.mark.parametrize(("action", "limited"), [(4.0, False), (5.5, True)])
@@ -52,7 +88,7 @@ def test_a_leg_joint_pushed_past_its_stop_counts_as_torque_limited(action: float
         return a
 
     cfg = ProbeConfig(policy=Path("unused.pt"), sweep=(0.0,), trials=2, duration=3.0)
-    _, up, share = sweep(cfg, twist, env)[0.0]
+    _, up, share, _ = sweep(cfg, twist, env)[0.0]
     assert up == 1.0
     assert share == (pytest.approx(1.0) if limited else 0.0)
 

@@ -1,12 +1,14 @@
 """How a walking policy answers its velocity command: a diagnostic for the walking campaign.
 
-Two probes on the robots of `tgmp_train.eval.walking` (the run's environment, flat, pushes off,
+Three probes on the robots of `tgmp_train.eval.walking` (the run's environment, flat, pushes off,
 every robot at rest at q0 facing +x):
 
 - **sweep**: the mean forward velocity (after the settling time) on each of a list of held forward
   commands: the policy's command-to-speed response, with the share of the policy steps (after the
   settling time) that end with a leg joint at its torque limit (whether the gains and limits, not
-  the policy, bound the answer);
+  the policy, bound the answer) and where the feet land, ahead of their q0 place in the heading
+  frame (Raibert's placement puts them half a stance duration times the speed ahead: behind on a
+  backward command);
 - **counterfactual**: half the robots are commanded `command`, the other half are commanded the
   same but their policy input shows `seen` instead; every reward term is summed over the trial for
   both halves. A half that shows `seen` and collects more reward than the honest half means the
@@ -145,7 +147,8 @@ def _run(
     Returns:
         Whether each robot stayed up, its mean forward velocity after the settling time, the share
         of its policy steps after the settling time whose last physics step had a leg joint's
-        torque at the joint's limit, and each reward term summed over the trial per robot.
+        torque at the joint's limit, the mean forward place of its landings after the settling
+        time (`landings`; NaN without one), and each reward term summed over the trial per robot.
     """
     n = commanded.size
     env = probe_env(cfg, n, env_cfg)
@@ -159,6 +162,7 @@ def _run(
     alive = np.ones(n, dtype=bool)
     vx = np.zeros(n)
     limited = np.zeros(n)
+    landed_x, landed = np.zeros(n), np.zeros(n)
     leg_limits = torch.as_tensor(env.layout.effort_limits[:12], device=env.sim_device)
     for k, up in _steps(env, policy, obs, cfg, noise_std, shown_input):
         alive = up
@@ -166,9 +170,22 @@ def _run(
             vx += env.base_lin_vel[:, 0].cpu().numpy() / (steps - settle)
             at_limit = torch.any(env.tau[:, :12].abs() >= LIMIT_SHARE * leg_limits, dim=1)
             limited += at_limit.cpu().numpy() / (steps - settle)
+            x, step = landings(env)
+            landed_x += np.where(step, x, 0.0).sum(axis=1)
+            landed += step.sum(axis=1)
     sums = {name: v.cpu().numpy().copy() for name, v in env.episode_sums.items()}
     env.close()
-    return alive, vx, limited, sums
+    with np.errstate(invalid="ignore"):
+        return alive, vx, limited, landed_x / landed, sums
+
+
+def landings(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) each foot's forward place relative to its q0 place (`KuavoEnv.feet_neutral_xy`),
+    heading frame, m, and (N, 2) whether it landed in the last step after at least
+    `RewardConfig.placement_min_air_time` in the air (the `feet_placement` term's steps)."""
+    x = (env.feet_xy()[..., 0] - env.feet_neutral_xy[None, :, 0]).cpu().numpy()
+    step = (env.touchdown_air_time >= env.cfg.rewards.placement_min_air_time).cpu().numpy()
+    return x, step
 
 
 def sweep(
@@ -179,15 +196,19 @@ def sweep(
 ) -> dict[float, tuple]:
     """Per held forward command of `cfg.sweep` (with action noise of `noise_std` when given): the
     mean forward velocity and the share of policy steps with a leg joint at its torque limit, both
-    over the robots that stayed up (NaN when none did), and the share that stayed up."""
+    over the robots that stayed up (NaN when none did), the share that stayed up, and the mean
+    forward place of the landings of the robots that stayed up and stepped, relative to the q0
+    place (`landings`, m; NaN when none did)."""
     commands = np.repeat(np.asarray(cfg.sweep, dtype=np.float64), cfg.trials)
-    alive, vx, limited, _ = _run(cfg, policy, commands, commands, env, noise_std)
+    alive, vx, limited, landing, _ = _run(cfg, policy, commands, commands, env, noise_std)
     out = {}
     for i, c in enumerate(cfg.sweep):
         ids = slice(i * cfg.trials, (i + 1) * cfg.trials)
         up = alive[ids]
         vx_up, limited_up = (float(x[ids][up].mean()) if up.any() else float("nan") for x in (vx, limited))
-        out[c] = (vx_up, float(up.mean()), limited_up)
+        stepped = up & np.isfinite(landing[ids])
+        landing_up = float(landing[ids][stepped].mean()) if stepped.any() else float("nan")
+        out[c] = (vx_up, float(up.mean()), limited_up, landing_up)
     return out
 
 
@@ -204,7 +225,7 @@ def counterfactual(
     commanded = np.full(2 * cfg.trials, cfg.command)
     shown = commanded.copy()
     shown[cfg.trials :] = cfg.seen
-    alive, vx, _, sums = _run(cfg, policy, commanded, shown, env, noise_std)
+    alive, vx, _, _, sums = _run(cfg, policy, commanded, shown, env, noise_std)
     halves = (slice(0, cfg.trials), slice(cfg.trials, None))
     out: dict[str, tuple[float, float]] = {}
 
@@ -286,9 +307,15 @@ def main() -> None:
     noise_std = checkpoint_noise(cfg.policy) if cfg.noise else None
     what = "training policy (with its action noise)" if cfg.noise else "mean action"
     if cfg.sweep:
-        print(f"sweep, {what}: forward command -> mean v_x, up, steps with a leg joint at its torque limit")
-        for c, (vx, up, limited) in sweep(cfg, policy, noise_std=noise_std).items():
-            print(f"  {c:+.2f} m/s -> {vx:+.3f} m/s, up {up:.0%}, torque-limited {limited:.1%}")
+        print(
+            f"sweep, {what}: forward command -> mean v_x, up, steps with a leg joint at its torque limit, "
+            "landing place ahead of q0's (heading frame)"
+        )
+        for c, (vx, up, limited, landing) in sweep(cfg, policy, noise_std=noise_std).items():
+            print(
+                f"  {c:+.2f} m/s -> {vx:+.3f} m/s, up {up:.0%}, torque-limited {limited:.1%}, "
+                f"landing {landing:+.3f} m"
+            )
     if cfg.seen is not None:
         print(
             f"counterfactual, {what}: commanded {cfg.command:+.2f}, "
