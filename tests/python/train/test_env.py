@@ -153,6 +153,38 @@ def test_the_feet_in_the_heading_frame_at_q0_are_the_urdf_s_neutral_placement(ya
     env.close()
 
 
+def test_feet_placement_pays_one_landing_per_foot_and_gait_cycle_and_no_flicker() -> None:
+    """The env's bookkeeping of the landings the `feet_placement` term pays, on a constructed
+    schedule: the clock's phase and the touchdowns set by hand, one robot walking, one standing
+    (both feet scheduled for stance under `gait_still_stance`)."""
+    cfg = small_config(("flat",), gait_period_steps=40)
+    cfg.rewards.gait_still_stance = True
+    env = KuavoEnv(cfg)
+    env.commands[:] = torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=env.commands.dtype)
+    min_air = cfg.rewards.placement_min_air_time
+    paid = []
+    # Phases 0.6-1.0: the left foot's swing (stance fraction 0.55); 0.0-0.5: its stance.
+    for phase, left_air in [
+        (0.6, 0.0),
+        (0.9, 0.0),
+        (0.0, 0.3),
+        (0.1, 0.02),
+        (0.2, 0.3),
+        (0.6, 0.0),
+        (0.0, 0.3),
+    ]:
+        env.gait_phase = torch.full((2,), phase, dtype=torch.float64)
+        env.touchdown_air_time = torch.tensor([[left_air, 0.0]] * 2, dtype=torch.float64)
+        paid.append(env.placement_landings()[:, 0].tolist())
+    # Walking: the first landing after the swing is paid, the flicker (0.02 s in the air) and a
+    # second landing in the same stance are not, the next cycle's landing is.
+    assert [p[0] for p in paid] == [False, False, True, False, False, False, True]
+    # Standing: its feet are never scheduled to swing, so after its first landing nothing is owed.
+    assert [p[1] for p in paid] == [False, False, True, False, False, False, False]
+    assert min_air > 0.02
+    env.close()
+
+
 def stiff_standing_env() -> KuavoEnv:
     """Two nominal robots on flat ground with legs stiff enough to stand on PD alone, reset."""
     cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))

@@ -99,6 +99,8 @@ def constructed_state() -> StepState:
         feet_xy=np.array([[[0.15, 0.1], [-0.3, -0.1]], [[0.0, 0.1], [0.0, -0.1]]]),
         feet_neutral_xy=np.array([[0.0, 0.1], [0.0, -0.1]]),
     )
+    # The landings the feet-placement term pays: robot 0's left foot's, robot 1's left foot's.
+    values["placement_landed"] = np.array([[True, False], [True, False]])
     tensors = {name: torch.from_numpy(value) for name, value in values.items()}
     return StepState(**tensors, stance_seconds=0.4)
 
@@ -202,11 +204,11 @@ def test_terms_at_rest() -> None:
     assert value["feet_placement"] == 1.0
 
 
-def test_feet_placement_pays_steps_not_contact_flicker_and_needs_its_inputs() -> None:
+def test_feet_placement_pays_the_landings_it_is_told_and_needs_its_inputs() -> None:
     s = constructed_state()
-    # Robot 0's left foot was in the air for 0.05 s only: a flicker within its stance.
-    flicker = dataclasses.replace(s, touchdown_air_time=torch.tensor([[0.05, 0.0], [0.6, 0.0]]))
-    assert REWARD_TERMS["feet_placement"](flicker, CFG).tolist() == [0.0, 1.0]
+    # Robot 0's landing is not one the term pays (a flicker, or its second in a gait cycle).
+    unpaid = dataclasses.replace(s, placement_landed=torch.tensor([[False, False], [True, False]]))
+    assert REWARD_TERMS["feet_placement"](unpaid, CFG).tolist() == [0.0, 1.0]
     # A backward command asks for the landing behind the neutral place: robot 1 commanded -0.5 m/s
     # lands 0.1 m behind it (0.4 s / 2 * 0.5).
     behind = dataclasses.replace(

@@ -55,7 +55,13 @@ from tgmp_train.envs.observations import (
 from tgmp_train.envs.pushes import PushSchedule
 from tgmp_train.envs.randomization import make_variants, set_policy_gains
 from tgmp_train.envs.reference_init import ReferenceFrames
-from tgmp_train.envs.rewards import StepState, compute_rewards, feet_neutral_xy, gait_stride_rate
+from tgmp_train.envs.rewards import (
+    StepState,
+    compute_rewards,
+    feet_neutral_xy,
+    gait_stride_rate,
+    scheduled_stance,
+)
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
 from tgmp_train.envs.terrain_grid import TerrainGrid
@@ -215,6 +221,9 @@ class KuavoEnv:
         self._apply_assist_gains()
         self.feet_air_time = torch.zeros((n, 2), **f64)
         self.touchdown_air_time = torch.zeros((n, 2), **f64)
+        self.placement_due = torch.ones((n, 2), dtype=torch.bool, device=dev)
+        self._scheduled_swing = torch.zeros((n, 2), dtype=torch.bool, device=dev)
+        self.placement_landed = torch.zeros((n, 2), dtype=torch.bool, device=dev)
         self.feet_contact_time = torch.zeros((n, 2), **f64)
         # The last `velocity_window` planar base velocities of each robot (a ring over the step
         # count; a reset robot's rows are zeroed and its count restarts).
@@ -284,6 +293,7 @@ class KuavoEnv:
         self.episode_steps += 1
         self._read_state(advance=True)
         self._geometry()
+        self.placement_landed = self.placement_landings()
         traversal = self._tiles.traversal[self.tile]
         self.command_generator.update(traversal, _wrap(self._tiles.heading[self.tile] - self.base_yaw))
 
@@ -600,7 +610,25 @@ class KuavoEnv:
             feet_xy=self.feet_xy(),
             feet_neutral_xy=self.feet_neutral_xy,
             stance_seconds=self.stance_seconds,
+            placement_landed=self.placement_landed,
         )
+
+    def placement_landings(self) -> torch.Tensor:
+        """(N, 2) the landings of this step that the `feet_placement` term pays, and the update
+        of what it still owes: a touchdown after at least `RewardConfig.placement_min_air_time`
+        in the air is paid if it is the foot's first since its scheduled swing began (the clock's
+        schedule of the phase the action was chosen on, `rewards.scheduled_stance`); a foot held
+        in stance (a still command under `RewardConfig.gait_still_stance`) is owed nothing after
+        its first landing. Without a gait clock every such touchdown counts."""
+        landed = self.touchdown_air_time >= self.cfg.rewards.placement_min_air_time
+        if self.gait_phase is None:
+            return landed
+        swing = ~scheduled_stance(self.gait_phase, self.commands, self.cfg.rewards)
+        self.placement_due |= swing & ~self._scheduled_swing
+        self._scheduled_swing = swing
+        paid = landed & self.placement_due
+        self.placement_due &= ~paid
+        return paid
 
     def feet_xy(self) -> torch.Tensor:
         """(N, 2, 2) the sole centres (left, right) relative to the base in the heading frame, m."""
@@ -657,6 +685,9 @@ class KuavoEnv:
         self._clear_actions(ids)
         self.feet_air_time[ids] = 0.0
         self.touchdown_air_time[ids] = 0.0
+        self.placement_due[ids] = True
+        self._scheduled_swing[ids] = False
+        self.placement_landed[ids] = False
         self.feet_contact_time[ids] = 0.0
         self.velocity_history[ids] = 0.0
         self.velocity_count[ids] = 0.0

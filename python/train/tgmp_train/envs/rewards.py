@@ -68,6 +68,9 @@ class StepState:
         feet_neutral_xy: (2, 2) the same at q0 for a base at rest (`feet_neutral_xy`), m (None
             only in states built without it).
         stance_seconds: a foot's stance duration of the gait clock, s; None without a clock.
+        placement_landed: (N, 2) the landings the `feet_placement` term pays
+            (`KuavoEnv.placement_landings`: after `RewardConfig.placement_min_air_time` in the
+            air, the first of the foot since its scheduled swing began), None when not tracked.
     """
 
     base_lin_vel: torch.Tensor
@@ -101,6 +104,7 @@ class StepState:
     feet_xy: torch.Tensor | None = None
     feet_neutral_xy: torch.Tensor | None = None
     stance_seconds: float | None = None
+    placement_landed: torch.Tensor | None = None
     _foothold: dict[tuple[float, float], tuple[torch.Tensor, torch.Tensor]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -252,16 +256,24 @@ def gait_stance(phase: torch.Tensor, stance_fraction: float) -> torch.Tensor:
     return legs < stance_fraction
 
 
-def _still(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    """(N,) whether a robot's command asks for no motion (the gait terms hold it still under
+def still_command(command: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:
+    """(N,) whether a command ((N, 3)) asks for no motion: planar speed and |w_z| at most
+    `RewardConfig.moving_command` (the gait terms hold such a robot still under
     `RewardConfig.gait_still_stance`)."""
-    planar = torch.linalg.vector_norm(s.command[:, :2], dim=1)
-    return (planar <= cfg.moving_command) & (torch.abs(s.command[:, 2]) <= cfg.moving_command)
+    planar = torch.linalg.vector_norm(command[:, :2], dim=1)
+    return (planar <= cfg.moving_command) & (torch.abs(command[:, 2]) <= cfg.moving_command)
+
+
+def scheduled_stance(phase: torch.Tensor, command: torch.Tensor, cfg: RewardConfig) -> torch.Tensor:
+    """(N, 2) the feet the gait terms schedule for stance: `gait_stance` of the clock, and both
+    feet of a robot whose `command` ((N, 3)) asks for no motion under
+    `RewardConfig.gait_still_stance`."""
+    stance = gait_stance(phase, cfg.stance_fraction)
+    return stance | still_command(command, cfg)[:, None] if cfg.gait_still_stance else stance
 
 
 def _stance(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    stance = gait_stance(s.gait_phase_or_raise(), cfg.stance_fraction)
-    return stance | _still(s, cfg)[:, None] if cfg.gait_still_stance else stance
+    return scheduled_stance(s.gait_phase_or_raise(), s.command, cfg)
 
 
 def reward_gait_contact(s: StepState, cfg: RewardConfig) -> torch.Tensor:
@@ -347,7 +359,7 @@ def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
         forward, rate = s.command[:, 0], s.gait_stride_rate
     ref = gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg, forward, rate)
     if cfg.gait_still_stance:
-        ref = torch.where(_still(s, cfg)[:, None], s.q0[:12], ref)
+        ref = torch.where(still_command(s.command, cfg)[:, None], s.q0[:12], ref)
     err = torch.linalg.vector_norm(s.q[:, :12] - ref, dim=1)
     return torch.exp(-2.0 * err) - 0.2 * torch.clamp(err, max=0.5)
 
@@ -359,17 +371,23 @@ def feet_neutral_xy(robot: RobotSpec, q0: np.ndarray) -> np.ndarray:
 
 
 def reward_feet_placement(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    """sum_feet 1[touchdown after >= placement_min_air_time] exp(-|p_xy - p*_xy|^2 /
+    """sum_feet 1[a paid landing, `StepState.placement_landed`] exp(-|p_xy - p*_xy|^2 /
     placement_sigma), p*_xy = feet_neutral_xy + stance_seconds / 2 * v_xy^cmd (Raibert's foot
-    placement, heading frame)."""
-    if s.feet_xy is None or s.feet_neutral_xy is None or s.stance_seconds is None:
+    placement, heading frame; at most one paid landing per foot and gait cycle, so stepping
+    faster than the clock earns nothing)."""
+    if (
+        s.feet_xy is None
+        or s.feet_neutral_xy is None
+        or s.stance_seconds is None
+        or s.placement_landed is None
+    ):
         raise ValueError(
-            "feet_placement needs StepState.feet_xy, feet_neutral_xy and stance_seconds (a gait clock)"
+            "feet_placement needs StepState.feet_xy, feet_neutral_xy, stance_seconds and "
+            "placement_landed (a gait clock)"
         )
     target = s.feet_neutral_xy[None] + 0.5 * s.stance_seconds * s.command[:, None, :2]
     err = torch.sum((s.feet_xy - target) ** 2, dim=2)
-    landed = s.touchdown_air_time >= cfg.placement_min_air_time
-    return torch.sum(torch.exp(-err / cfg.placement_sigma) * landed, dim=1)
+    return torch.sum(torch.exp(-err / cfg.placement_sigma) * s.placement_landed, dim=1)
 
 
 def reward_base_height(s: StepState, cfg: RewardConfig) -> torch.Tensor:
