@@ -161,7 +161,7 @@ def test_feet_placement_pays_one_landing_per_foot_and_gait_cycle_and_no_flicker(
     cfg.rewards.gait_still_stance = True
     env = KuavoEnv(cfg)
     env.commands[:] = torch.tensor([[0.5, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=env.commands.dtype)
-    min_air = cfg.rewards.placement_min_air_time
+    assert cfg.rewards.placement_min_air_time > 0.02  # the flicker below is shorter
     paid = []
     # Phases 0.6-1.0: the left foot's swing (stance fraction 0.55); 0.0-0.5: its stance.
     for phase, left_air in [
@@ -181,7 +181,6 @@ def test_feet_placement_pays_one_landing_per_foot_and_gait_cycle_and_no_flicker(
     assert [p[0] for p in paid] == [False, False, True, False, False, False, True]
     # Standing: its feet are never scheduled to swing, so after its first landing nothing is owed.
     assert [p[1] for p in paid] == [False, False, True, False, False, False, False]
-    assert min_air > 0.02
     env.close()
 
 

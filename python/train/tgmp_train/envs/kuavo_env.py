@@ -620,7 +620,7 @@ class KuavoEnv:
         schedule of the phase the action was chosen on, `rewards.scheduled_stance`); a foot held
         in stance (a still command under `RewardConfig.gait_still_stance`) is owed nothing after
         its first landing. Without a gait clock every such touchdown counts."""
-        landed = self.touchdown_air_time >= self.cfg.rewards.placement_min_air_time
+        landed = self.landed()
         if self.gait_phase is None:
             return landed
         swing = ~scheduled_stance(self.gait_phase, self.commands, self.cfg.rewards)
@@ -629,6 +629,11 @@ class KuavoEnv:
         paid = landed & self.placement_due
         self.placement_due &= ~paid
         return paid
+
+    def landed(self) -> torch.Tensor:
+        """(N, 2) whether each foot landed in the last step after at least
+        `RewardConfig.placement_min_air_time` in the air (a step, not a contact that flickers)."""
+        return self.touchdown_air_time >= self.cfg.rewards.placement_min_air_time
 
     def feet_xy(self) -> torch.Tensor:
         """(N, 2, 2) the sole centres (left, right) relative to the base in the heading frame, m."""
@@ -687,7 +692,6 @@ class KuavoEnv:
         self.touchdown_air_time[ids] = 0.0
         self.placement_due[ids] = True
         self._scheduled_swing[ids] = False
-        self.placement_landed[ids] = False
         self.feet_contact_time[ids] = 0.0
         self.velocity_history[ids] = 0.0
         self.velocity_count[ids] = 0.0

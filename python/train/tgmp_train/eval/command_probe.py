@@ -181,11 +181,9 @@ def _run(
 
 def landings(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray]:
     """(N, 2) each foot's forward place relative to its q0 place (`KuavoEnv.feet_neutral_xy`),
-    heading frame, m, and (N, 2) whether it landed in the last step after at least
-    `RewardConfig.placement_min_air_time` in the air (the `feet_placement` term's steps)."""
+    heading frame, m, and (N, 2) whether it landed in the last step (`KuavoEnv.landed`)."""
     x = (env.feet_xy()[..., 0] - env.feet_neutral_xy[None, :, 0]).cpu().numpy()
-    step = (env.touchdown_air_time >= env.cfg.rewards.placement_min_air_time).cpu().numpy()
-    return x, step
+    return x, env.landed().cpu().numpy()
 
 
 def sweep(
