@@ -4,7 +4,6 @@ rerun (with the old outputs kept) when its config changes; config errors name th
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -177,7 +176,7 @@ def test_a_changed_stage_config_reruns_it_and_what_follows_and_keeps_the_old_out
 def test_a_run_killed_inside_a_training_stage_resumes_from_its_checkpoint(tmp_path: Path) -> None:
     slow = TINY.replace('methods = ["ours", "amp", "baseline-rl"]', 'methods = ["baseline-rl"]')
     head, policy = slow.split("[policy]")
-    policy = policy.replace("max_iterations = 2", "max_iterations = 40")
+    policy = policy.replace("max_iterations = 2", "max_iterations = 400")
     config = _write(tmp_path, head + "[policy]" + policy)
     out = tmp_path / "out"
     run_dir = out / "policy" / "baseline-rl"
@@ -191,25 +190,30 @@ def test_a_run_killed_inside_a_training_stage_resumes_from_its_checkpoint(tmp_pa
         "--output-dir",
         str(out),
     ]
+
+    def saved() -> list[int]:
+        return [int(p.stem.removeprefix("model_")) for p in run_dir.glob("model_*.pt")]
+
+    # The runner keeps its newest three checkpoints (one per iteration here), so the test waits
+    # for any of them past the third iteration rather than for one that is soon pruned.
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 600
-        while not list(run_dir.glob("model_3.pt")):
+        while max(saved(), default=0) < 3:
             assert proc.poll() is None, "the pipeline ended before its policy stage checkpointed"
             assert time.monotonic() < deadline, "no policy checkpoint within 10 minutes"
-            time.sleep(0.2)
+            time.sleep(0.02)
     finally:
-        os.kill(proc.pid, signal.SIGKILL)
+        proc.send_signal(signal.SIGKILL)
         proc.wait()
     stage = json.loads((run_dir / "stage.json").read_text())
     assert stage["status"] == "running"
-    before = max(int(p.stem.removeprefix("model_")) for p in run_dir.glob("model_*.pt"))
-    assert before < 40
+    assert max(saved()) < 400
     statuses = _run(config, out, stop_after="policy")
     assert statuses["policy/baseline-rl"] == "resumed"
     assert all(s == "skipped" for n, s in statuses.items() if n != "policy/baseline-rl")
     manifest = json.loads((run_dir / "manifest.json").read_text())
-    assert manifest["iteration"] == 40 and manifest["env_steps"] == 40 * 8 * 4
+    assert manifest["iteration"] == 400 and manifest["env_steps"] == 400 * 8 * 4
     assert "export/baseline-rl" not in statuses
 
 
