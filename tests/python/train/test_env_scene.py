@@ -51,6 +51,28 @@ def test_joint_dynamics_and_limits_come_from_config_and_urdf(scene) -> None:
     assert model.jnt_type[model.joint(ROBOT_PREFIX + "root").id] == mujoco.mjtJoint.mjJNT_FREE
 
 
+def test_configured_effort_limits_replace_the_urdfs_in_the_pd_clamp() -> None:
+    urdf = RobotConfig()
+    limits = [180.0, 100.0, 100.0, 180.0, 72.0, 36.0] * 2 + [30.0] * 14
+    cfg = RobotConfig(effort_limits=limits)
+    _, model, layout = build_scene(cfg, SimConfig(), PLANE, friction=0.8)
+    np.testing.assert_array_equal(layout.effort_limits, limits)
+    data = mujoco.MjData(model)
+    data.qpos[layout.qpos_joints] = cfg.q0
+    data.ctrl[:26] = np.asarray(cfg.q0) + 5.0  # 5 rad past every joint: every PD torque clamps
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(data.actuator_force[:26], limits, rtol=1e-12)
+    ankle = POLICY_JOINTS.index("leg_l5_joint")
+    _, _, default_layout = build_scene(urdf, SimConfig(), PLANE, friction=0.8)
+    assert default_layout.effort_limits[ankle] == 36.0 and layout.effort_limits[ankle] == 72.0
+
+
+@pytest.mark.parametrize("limits", [[36.0] * 25, [36.0] * 25 + [0.0], [36.0] * 25 + [float("nan")]])
+def test_bad_effort_limits_are_refused(limits: list[float]) -> None:
+    with pytest.raises(SceneError, match="effort_limits must be 26 finite torques"):
+        build_scene(RobotConfig(effort_limits=limits), SimConfig(), PLANE, friction=0.8)
+
+
 def test_robot_collides_with_terrain_not_itself(scene) -> None:
     _, model, layout = scene
     terrain, robot = layout.terrain_geoms[0], layout.robot_geoms

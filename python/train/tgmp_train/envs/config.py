@@ -85,6 +85,10 @@ class RobotConfig:
     """PD damping of the head joints, Nm s/rad."""
     action_scale: float = 0.25
     """Joint targets are q* = q0 + action_scale * a, rad per unit action."""
+    effort_limits: list[float] | None = None
+    """Opt-in: torque limits of the 26 policy joints, Nm, in place of the URDF's efforts (None:
+    the URDF's). The runtime clamps at the URDF's, so a policy trained with other limits runs
+    with them only where the runtime's URDF carries them too."""
     armature: list[float] = field(
         default_factory=lambda: _legs_arms(_LEG_ARMATURE, _ARM_ARMATURE, _ARM_ARMATURE)
     )

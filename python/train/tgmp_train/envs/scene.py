@@ -13,6 +13,7 @@ physics step; the two head joints get a PD holding them at yaw 0 and `RobotConfi
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
@@ -138,6 +139,11 @@ def build_scene(
     for name in ("q0", "kp", "kd", "armature", "damping", "frictionloss"):
         if len(getattr(robot_cfg, name)) != len(POLICY_JOINTS):
             raise SceneError(f"RobotConfig.{name} has {len(getattr(robot_cfg, name))} values, expected 26")
+    limits = robot_cfg.effort_limits
+    if limits is not None and (
+        len(limits) != len(POLICY_JOINTS) or not all(math.isfinite(e) and e > 0.0 for e in limits)
+    ):
+        raise SceneError(f"RobotConfig.effort_limits must be 26 finite torques > 0 Nm, got {list(limits)}")
     try:
         scene = mujoco.MjSpec.from_string(terrain_mjcf)
     except ValueError as err:
@@ -217,8 +223,10 @@ def _configure_robot_geoms(base: mujoco.MjsBody, cfg: RobotConfig, friction: flo
 def _add_actuators(scene: mujoco.MjSpec, cfg: RobotConfig) -> None:
     gains = [(name, cfg.kp[i], cfg.kd[i]) for i, name in enumerate(POLICY_JOINTS)]
     gains += [(name, cfg.head_kp, cfg.head_kd) for name in HEAD_JOINTS]
-    for name, kp, kd in gains:
+    for i, (name, kp, kd) in enumerate(gains):
         joint = _joint(scene, name)
+        if cfg.effort_limits is not None and i < len(POLICY_JOINTS):
+            joint.actfrcrange = [-cfg.effort_limits[i], cfg.effort_limits[i]]
         effort = float(joint.actfrcrange[1])
         if effort <= 0.0:
             raise SceneError(f"joint {name!r} has no effort limit in the URDF")
