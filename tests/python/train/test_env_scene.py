@@ -62,6 +62,7 @@ def test_configured_effort_limits_replace_the_urdfs_in_the_pd_clamp() -> None:
     data.ctrl[:26] = np.asarray(cfg.q0) + 5.0  # 5 rad past every joint: every PD torque clamps
     mujoco.mj_forward(model, data)
     np.testing.assert_allclose(data.actuator_force[:26], limits, rtol=1e-12)
+    np.testing.assert_allclose(data.qfrc_actuator[layout.qvel_joints], limits, rtol=1e-12)
     ankle = POLICY_JOINTS.index("leg_l5_joint")
     _, _, default_layout = build_scene(urdf, SimConfig(), PLANE, friction=0.8)
     assert default_layout.effort_limits[ankle] == 36.0 and layout.effort_limits[ankle] == 72.0

@@ -199,6 +199,8 @@ def _configure_joints(scene: mujoco.MjSpec, cfg: RobotConfig) -> None:
         joint.armature = cfg.armature[i]
         joint.damping = [cfg.damping[i], 0.0, 0.0]
         joint.frictionloss = cfg.frictionloss[i]
+        if cfg.effort_limits is not None:
+            joint.actfrcrange = [-cfg.effort_limits[i], cfg.effort_limits[i]]
     for name in HEAD_JOINTS:
         _joint(scene, name)
 
@@ -223,10 +225,8 @@ def _configure_robot_geoms(base: mujoco.MjsBody, cfg: RobotConfig, friction: flo
 def _add_actuators(scene: mujoco.MjSpec, cfg: RobotConfig) -> None:
     gains = [(name, cfg.kp[i], cfg.kd[i]) for i, name in enumerate(POLICY_JOINTS)]
     gains += [(name, cfg.head_kp, cfg.head_kd) for name in HEAD_JOINTS]
-    for i, (name, kp, kd) in enumerate(gains):
+    for name, kp, kd in gains:
         joint = _joint(scene, name)
-        if cfg.effort_limits is not None and i < len(POLICY_JOINTS):
-            joint.actfrcrange = [-cfg.effort_limits[i], cfg.effort_limits[i]]
         effort = float(joint.actfrcrange[1])
         if effort <= 0.0:
             raise SceneError(f"joint {name!r} has no effort limit in the URDF")
