@@ -376,13 +376,16 @@ fn native_lowering_survives_graph_mutations() {
 }
 
 /// The graphs the targets above found to panic or to allocate without bound (before the fixes),
-/// each refused with an error naming the problem.
+/// each refused with an error naming the problem. Each case is rebuilt from the bundled policy by
+/// the part of the graph it breaks (the scan encoder's first convolution, its first reshape, the
+/// constant its head's concatenation reads), not by the fuzzer's mutation indices, which land on
+/// other nodes whenever the bundled policy's graph changes.
 #[test]
 fn graphs_the_fuzzer_found_are_refused() {
     let seed = ModelProto::decode(&std::fs::read(policy_file()).unwrap()[..]).unwrap();
-    let mutated = |m: GraphMutation| {
+    let edited = |edit: &dyn Fn(&mut GraphProto)| {
         let mut model = seed.clone();
-        mutate_graph(model.graph.as_mut().unwrap(), &m);
+        edit(model.graph.as_mut().unwrap());
         model
     };
     let lower = |model: ModelProto| {
@@ -396,14 +399,47 @@ fn graphs_the_fuzzer_found_are_refused() {
         .unwrap()
         .to_string()
     };
+    let first = |g: &GraphProto, op: &str| {
+        g.node
+            .iter()
+            .position(|n| n.op_type == op)
+            .unwrap_or_else(|| panic!("the bundled policy has no {op} node"))
+    };
     // A convolution's pad set to 2^20: its patch table would have taken 1.1 GiB.
-    let err = lower(mutated(GraphMutation::Int(14714612865113677350, 8)));
+    let err = lower(edited(&|g| {
+        let conv = first(g, "Conv");
+        let pads = g.node[conv].attribute.iter_mut().find(|a| a.name == "pads");
+        pads.expect("the convolution has pads").ints[0] = 1 << 20;
+    }));
     assert!(err.contains("pads [1048576"), "{err}");
-    // A reshape to a shape whose element count overflows.
-    let err = lower(mutated(GraphMutation::Int(7889315983420931522, 11)));
+    // A reshape to a shape whose element count overflows (every entry i64::MAX).
+    let err = lower(edited(&|g| {
+        let shape = g.node[first(g, "Reshape")].input[1].clone();
+        let source = g.node.iter_mut().find(|n| n.output.contains(&shape));
+        let tensor = source
+            .and_then(|n| n.attribute.iter_mut().find_map(|a| a.t.as_mut()))
+            .expect("the reshape's shape is a constant");
+        assert_eq!(tensor.data_type, 7, "the shape is stored as int64");
+        for b in tensor.raw_data.chunks_exact_mut(8) {
+            b.copy_from_slice(&i64::MAX.to_le_bytes());
+        }
+    }));
     assert!(err.contains("cannot view"), "{err}");
-    // A Flatten of a scalar: tract indexes out of bounds.
-    let model = mutated(GraphMutation::Op(17793771645688631872, 9));
+    // A Flatten with no input (a constant's node given the operator): tract indexes out of bounds.
+    let model = edited(&|g| {
+        let concat_inputs: Vec<String> = g
+            .node
+            .iter()
+            .filter(|n| n.op_type == "Concat")
+            .flat_map(|n| n.input.clone())
+            .collect();
+        let constant = g
+            .node
+            .iter_mut()
+            .find(|n| n.op_type == "Constant" && concat_inputs.contains(&n.output[0]))
+            .expect("a constant feeds a concatenation");
+        constant.op_type = "Flatten".to_owned();
+    });
     let err = Policy::from_bytes(
         &model.encode_to_vec(),
         Path::new("flat.onnx"),
