@@ -39,8 +39,11 @@ fn walking_setup(py: &Path, test: &str, flags: &[&str], extra: &str) -> (TempDir
 }
 
 /// Runs the runtime for `ticks` ticks, logging to `log`, against a state publisher started
-/// with `publisher_args` (and `--report report` when given); asserts that the runtime exits 0
-/// and waits for the publisher.
+/// with `publisher_args` (and `--report report` when given); asserts that the runtime exits 0,
+/// then stops the publisher (SIGINT, on which it writes its report and exits) if its own
+/// `--duration` has not run out yet, and waits for it. A publisher that must see every command
+/// is given a duration longer than the run: on a loaded machine the runtime's start can take
+/// seconds, and a publisher whose clock ran out first misses the last commands.
 fn run_with_publisher(
     config: &Path,
     publisher_args: &[&str],
@@ -53,7 +56,7 @@ fn run_with_publisher(
     if let Some(r) = report {
         publisher.arg("--report").arg(r);
     }
-    let publisher = publisher.spawn().unwrap();
+    let mut publisher = publisher.spawn().unwrap();
     let rt = runtime()
         .args(["run", "--ticks", &ticks.to_string(), "--config"])
         .arg(config)
@@ -69,7 +72,11 @@ fn run_with_publisher(
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let _ = wait_for(publisher, Duration::from_secs(30));
+    if publisher.try_wait().unwrap().is_none() {
+        interrupt(&publisher);
+    }
+    let out = wait_for(publisher, Duration::from_secs(30));
+    assert!(out.status.success(), "the state publisher failed");
 }
 
 #[test]
@@ -78,7 +85,7 @@ fn commands_arrive_at_the_policy_rate_and_the_log_decodes() {
     let (dir, config) = walking_setup(&py, "rate", &[], "");
     let report = dir.path("report.json");
     let log = dir.path("run.mcap");
-    run_with_publisher(&config, &["--duration", "4"], Some(&report), 120, &log);
+    run_with_publisher(&config, &["--duration", "60"], Some(&report), 120, &log);
 
     let r: Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let times: Vec<u64> = r["receive_ns"]
