@@ -377,9 +377,9 @@ fn native_lowering_survives_graph_mutations() {
 
 /// The graphs the targets above found to panic or to allocate without bound (before the fixes),
 /// each refused with an error naming the problem. Each case is rebuilt from the bundled policy by
-/// the part of the graph it breaks (the scan encoder's first convolution, its first reshape, the
-/// constant its head's concatenation reads), not by the fuzzer's mutation indices, which land on
-/// other nodes whenever the bundled policy's graph changes.
+/// the part of the graph it breaks (the first convolution, the first reshape, a constant that a
+/// concatenation reads), not by the fuzzer's mutation indices, which land on other nodes whenever
+/// the bundled policy's graph changes.
 #[test]
 fn graphs_the_fuzzer_found_are_refused() {
     let seed = ModelProto::decode(&std::fs::read(policy_file()).unwrap()[..]).unwrap();
