@@ -7,7 +7,7 @@ Usage:
     .venv/bin/python benchmarks/bench_runtime.py --policy assets/sim2sim/policy.onnx
 
 The policy is a random MLP with the contract's interface (``crates/tgmp-runtime/tests/
-make_test_policy.py``), by default 486 -> 512 -> 256 -> 128 -> 26 with tanh, or an exported policy
+make_test_policy.py``), by default 488 -> 512 -> 256 -> 128 -> 26 with tanh, or an exported policy
 (``--policy``: torch then runs ``tgmp_train``'s actor with the file's weights). Needs the ``tgmp``
 module (maturin develop) and cargo; the Rust bench builds with ``CARGO_TARGET_DIR`` if set.
 """
@@ -75,15 +75,34 @@ def _torch_mlp(model: onnx.ModelProto) -> torch.nn.Module:
     return torch.nn.Sequential(*layers).eval()
 
 
+def _hidden(weights: dict[str, torch.Tensor], prefix: str) -> list[int]:
+    """The hidden widths of the MLP whose linear layers are ``{prefix}.<i>.weight``: the output
+    width of every layer but the last."""
+    layers = sorted(
+        (int(name.split(".")[1]), w.shape[0])
+        for name, w in weights.items()
+        if name.startswith(f"{prefix}.") and name.endswith(".weight")
+    )
+    return [width for _, width in layers[:-1]]
+
+
 def _torch_actor(model: onnx.ModelProto) -> torch.nn.Module:
-    """The training code's actor (scan CNN + MLP) with the exported file's weights."""
+    """The training code's actor (scan CNN + MLP, and the velocity estimator when the file has
+    one) with the exported file's weights; the widths are read off the weights."""
     from tgmp_train.modules.actor_critic import Actor
 
     weights = {
         t.name.removeprefix("actor."): torch.from_numpy(onnx.numpy_helper.to_array(t).copy())
         for t in model.graph.initializer
     }
-    actor = Actor(423, (9, 7), 0, 26, [512, 256, 128])
+    actor = Actor(
+        tgmp.PROPRIO_DIM,
+        tgmp.SCAN_SHAPE,
+        0,
+        tgmp.NUM_ACTIONS,
+        _hidden(weights, "net"),
+        estimator_dims=_hidden(weights, "estimator"),
+    )
     actor.load_state_dict(weights)
     return actor.eval()
 
@@ -107,15 +126,17 @@ def main() -> None:
             model = _builder().build_policy(json.dumps(contract), seed=0, hidden=layers)
             onnx.save(model, path)
             widths = " -> ".join(map(str, layers))
-            print(f"policy: MLP 486 -> {widths} -> 26 (tanh), batch 1, {args.ticks} runs")
+            inputs = tgmp.PROPRIO_DIM + tgmp.SCAN_LEN
+            outputs = tgmp.NUM_ACTIONS
+            print(f"policy: MLP {inputs} -> {widths} -> {outputs} (tanh), batch 1, {args.ticks} runs")
         else:
             path = args.policy.resolve()
             model = onnx.load(str(path))
             print(f"policy: {path}, batch 1, {args.ticks} runs")
 
         rng = np.random.default_rng(0)
-        proprio = rng.standard_normal((1, 423)).astype(np.float32)
-        scan = rng.standard_normal((1, 63)).astype(np.float32)
+        proprio = rng.standard_normal((1, tgmp.PROPRIO_DIM)).astype(np.float32)
+        scan = rng.standard_normal((1, tgmp.SCAN_LEN)).astype(np.float32)
         policy = tgmp.Policy.load(str(path))
         tract = tgmp.Policy.load(str(path), inference="tract")
         print(f"executor: {policy.executor}")
