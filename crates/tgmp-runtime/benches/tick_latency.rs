@@ -32,7 +32,7 @@ use tgmp_runtime::policy::kernels::Isa;
 use tgmp_runtime::policy::{Inference, Policy};
 use tgmp_runtime::robot::RobotLimits;
 use tgmp_runtime::safety::{self, ClampOptions};
-use tgmp_runtime::state_machine::Mode;
+use tgmp_runtime::state_machine::{Mode, fault};
 use tgmp_runtime::terrain_input::{TerrainInput, yaw_of};
 
 struct Counting;
@@ -149,11 +149,21 @@ fn main() {
     let mut t = 0u64;
     for _ in 0..20 {
         t += dt_ns;
+        // Each state a fresh one (the controller ignores a state whose sequence and time do not
+        // advance, and damps when none arrived within its state timeout).
+        state.sequence += 1;
+        state.time_ns = t;
         controller.on_state(&state, t);
         controller.on_map(&map, t);
         controller.tick(t, dt);
     }
-    assert_eq!(controller.mode(), Mode::Walking);
+    let seen = controller.status().seen_faults;
+    assert_eq!(
+        controller.mode(),
+        Mode::Walking,
+        "faults seen: {:?}",
+        fault::names(seen).collect::<Vec<_>>()
+    );
 
     let mut obs = ObservationBuilder::new(contract.obs_config(), 1).expect("observation builder");
     let mut terrain = TerrainInput::new(&contract.height_scan).expect("scan pattern");
@@ -261,6 +271,8 @@ fn main() {
             // A new map every 10 ticks (the perception rate is below the control rate).
             stages[6].1.time(|| controller.on_map(&map, t));
         }
+        state.sequence += 1;
+        state.time_ns = t;
         stages[5].1.time(|| {
             controller.on_state(&state, t);
             let out = controller.tick(t, dt);
