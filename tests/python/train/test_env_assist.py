@@ -12,6 +12,7 @@ from stiff_legs import STIFF_LEG_KD, STIFF_LEG_KP
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv
 from tgmp_train.envs.assist import Assist
 from tgmp_train.envs.config import AssistConfig, DomainRandConfig, TerrainConfig
+from tgmp_train.envs.rewards import scheduled_joint_reference, scheduled_stance
 
 
 def flat_env(level: float, num_envs: int = 2, joint_limit_margin: float = 0.0, **assist) -> KuavoEnv:
@@ -265,3 +266,71 @@ def test_in_mujoco_a_backward_only_assistant_holds_up_the_robots_told_to_walk_ba
     assert np.all(worst[backward] < 0.1), worst
     assert np.all(worst[~backward] > 0.45), worst
     env.close()
+
+
+def test_the_stepping_help_adds_the_scaled_reference_offset_to_the_helped_robots_only() -> None:
+    offset = torch.tensor([[0.1] * 12, [-0.2] * 12, [0.3] * 12], dtype=torch.float64)
+    assist = Assist(AssistConfig(level=0.5, joint_reference=0.8))
+    np.testing.assert_allclose(assist.joint_targets(offset), 0.4 * offset.numpy())
+    helped = torch.tensor([True, False, True])
+    added = assist.joint_targets(offset, helped).numpy()
+    np.testing.assert_allclose(added[[0, 2]], 0.4 * offset.numpy()[[0, 2]])
+    assert not added[1].any()
+    for off in (Assist(AssistConfig(level=0.0, joint_reference=1.0)), Assist(AssistConfig(level=1.0))):
+        assert not off.joint_targets(offset).any()
+    with pytest.raises(ValueError, match="joint_reference"):
+        AssistConfig(level=1.0, joint_reference=-1.0)
+    with pytest.raises(ValueError, match="needs a gait clock"):
+        flat_env(1.0, joint_reference=1.0)
+
+
+def stepping_env(joint_reference: float) -> KuavoEnv:
+    cfg = EnvConfig(
+        num_envs=2,
+        terrain=TerrainConfig(kinds=("flat",)),
+        domain_rand=DomainRandConfig(enabled=False),
+        gait_period_steps=40,
+        assist=AssistConfig(
+            level=1.0,
+            kp=[*STIFF_LEG_KP, *STIFF_LEG_KP] + [30.0] * 14,
+            kv_propel=0.0,
+            kv_yaw=0.0,
+            joint_reference=joint_reference,
+        ),
+    )
+    cfg.rewards.gait_stride = True
+    cfg.commands.flat_modes = ("backward",)
+    cfg.commands.standing_fraction = 0.0
+    cfg.commands.resample_time = 100.0
+    cfg.sim.nthread = 2
+    cfg.termination.joint_limit_margin = 10.0
+    return KuavoEnv(cfg)
+
+
+def test_in_mujoco_the_stepping_help_makes_a_zero_action_robot_step() -> None:
+    """Stiff gains, zero action, a backward command of 0.3 m/s, the striding gait clock: without
+    the stepping help no sole rises 2 cm in two gait cycles (MuJoCo's physics); with it at level
+    1 the PD targets follow the clock's reference (checked against `scheduled_joint_reference`),
+    each foot leaves the ground (its contact sensor) in its scheduled swing and rises past 3 cm."""
+    heights, airborne = {}, {}
+    for joint_reference in (0.0, 1.0):
+        env = stepping_env(joint_reference)
+        env.reset()
+        top, up = np.zeros((2, 2)), np.zeros((2, 2), dtype=bool)
+        for _ in range(2 * 40):
+            env.commands[:] = torch.tensor([-0.3, 0.0, 0.0], dtype=torch.float64)
+            phase = env.gait_phase.clone()
+            _, _, terminated, _, _ = env.step(torch.zeros(2, 26))
+            assert not terminated.any()
+            reference = scheduled_joint_reference(
+                phase, env.q0, env.commands, env.cfg.rewards, env.gait_stride_rate
+            )
+            expected = env.q0[:12] + joint_reference * (reference - env.q0[:12])
+            np.testing.assert_allclose(env.targets[:, :12].numpy(), expected.numpy(), atol=1e-12)
+            swing = ~scheduled_stance(phase, env.commands, env.cfg.rewards)
+            up |= (~env.foot_contact & swing).numpy()
+            top = np.maximum(top, env.feet_height.numpy())
+        heights[joint_reference], airborne[joint_reference] = top, up
+        env.close()
+    assert np.all(heights[0.0] < 0.02), heights[0.0]
+    assert airborne[1.0].all() and np.all(heights[1.0] > 0.03), heights[1.0]

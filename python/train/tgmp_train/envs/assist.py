@@ -23,6 +23,10 @@ With `AssistConfig.modes` the wrench helps only the robots whose flat-tile comma
 modes (say backward, for a policy that walks forward on its own), and the curriculum below counts
 those robots only.
 
+Optionally (`AssistConfig.joint_reference`) the legs are made to step: their PD targets get
+``k joint_reference (q_ref - q0)`` added, the gait clock's joint reference (the swing's lift
+and the stride with the command), so the schedule is enforced rather than only rewarded.
+
 Optionally (`AssistConfig.kp`, `AssistConfig.kd`) the joints' PD gains are helped too: at level
 ``k`` they are the deployed gains plus ``k`` times the way to stiffer ones, with which the robot
 stands on PD alone; the curriculum then hands it over to the gains the robot runs.
@@ -108,6 +112,24 @@ class Assist:
         force[:, :2] = push
         scale = k if helped is None else k * helped.to(force.dtype)[:, None]
         return scale * force, scale * torque
+
+    def joint_targets(
+        self, reference_offset: torch.Tensor, helped: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """What the stepping help adds to the leg joints' PD targets at the current level:
+        ``k joint_reference (q_ref - q0)`` (`AssistConfig.joint_reference`; zeros when it is 0).
+
+        Args:
+            reference_offset: (N, 12) q_ref - q0 of the leg joints (`rewards.scheduled_joint_reference`).
+            helped: (N,) bool, the robots helped (`AssistConfig.modes`); None: all.
+
+        Returns:
+            (N, 12) target offsets, rad.
+        """
+        scale = self.level * self.cfg.joint_reference
+        if helped is None:
+            return scale * reference_offset
+        return scale * helped.to(reference_offset.dtype)[:, None] * reference_offset
 
     def gains(self, kp: np.ndarray, kd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The policy joints' PD gains at the current level, from the deployed ``kp``, ``kd``

@@ -576,6 +576,15 @@ class AssistConfig:
     the helped robots only. The gain help acts on every robot's model
     variant, so it cannot be limited to some robots: `kp` and `kd` must then be empty."""
 
+    joint_reference: float = 0.0
+    """Stepping help (0: none): at level k the leg joints' PD targets get k joint_reference times
+    the gait clock's reference offset q_ref - q0 added (`rewards.scheduled_joint_reference`: the
+    swing's lift, the stride with the command, nothing on a still command), so at level 1 with
+    1.0 a zero action steps the reference and the policy learns the rest; the curriculum hands
+    the stepping over to the policy. Where the base wrench alone never made a backward step
+    (docs/walking_campaign.md, "U1-U2"), this enforces the schedule instead of only rewarding
+    it. Needs a gait clock; `modes` limits it like the wrench."""
+
     def __post_init__(self) -> None:
         if not 0.0 <= self.level <= 1.0:
             raise ValueError(f"AssistConfig.level must lie in [0, 1], got {self.level}")
@@ -588,7 +597,16 @@ class AssistConfig:
                     f"AssistConfig.{name} must be empty or {NUM_ACTIONS} gains >= 0, got {len(gains)} values"
                 )
             setattr(self, name, gains)
-        for name in ("kp_tilt", "kd_tilt", "kv_yaw", "kv_propel", "max_propel", "level_step", "lower_error"):
+        for name in (
+            "kp_tilt",
+            "kd_tilt",
+            "kv_yaw",
+            "kv_propel",
+            "max_propel",
+            "level_step",
+            "lower_error",
+            "joint_reference",
+        ):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"AssistConfig.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.lower_terminations <= self.raise_terminations:

@@ -60,6 +60,7 @@ from tgmp_train.envs.rewards import (
     compute_rewards,
     feet_neutral_xy,
     gait_stride_rate,
+    scheduled_joint_reference,
     scheduled_stance,
 )
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
@@ -212,6 +213,11 @@ class KuavoEnv:
         self.delay = torch.zeros(n, dtype=torch.int64, device=dev)
         self.pushes = PushSchedule(cfg.domain_rand, n, self.rng, dev)
         self.assist = Assist(cfg.assist, active=not self.evaluation)
+        if cfg.assist.joint_reference > 0.0 and cfg.gait_period_steps == 0:
+            raise ValueError(
+                "AssistConfig.joint_reference (the stepping help) needs a gait clock: "
+                "set EnvConfig.gait_period_steps"
+            )
         self.assist_force = torch.zeros((n, 3), **f64)
         self.assist_torque = torch.zeros((n, 3), **f64)
         self._assist_helped: torch.Tensor | None = None
@@ -416,6 +422,15 @@ class KuavoEnv:
     def _apply_physics(self) -> None:
         """Targets from the actions (held for the action delay), pushes, `decimation` physics steps."""
         new_targets = self.q0 + self.action_scale * self.actions
+        self._assist_helped = None
+        if self.cfg.assist.modes:
+            traversal = self._tiles.traversal[self.tile]
+            self._assist_helped = self.command_generator.in_modes(self.cfg.assist.modes, traversal)
+        if self.cfg.assist.joint_reference > 0.0 and self.assist.enabled:
+            reference = scheduled_joint_reference(
+                self.gait_phase, self.q0, self.commands, self.cfg.rewards, self.gait_stride_rate
+            )
+            new_targets[:, :12] += self.assist.joint_targets(reference - self.q0[:12], self._assist_helped)
         held = self._substep[None, :] < self.delay[:, None]
         self._ctrl[:, :, :NUM_ACTIONS] = torch.where(
             held[:, :, None], self.targets[:, None, :], new_targets[:, None]
@@ -423,10 +438,6 @@ class KuavoEnv:
         self._ctrl[:, :, self._head_act] = self._head_target
         self.targets[:] = new_targets
         self.pushes.update(self.episode_time)
-        self._assist_helped = None
-        if self.cfg.assist.modes:
-            traversal = self._tiles.traversal[self.tile]
-            self._assist_helped = self.command_generator.in_modes(self.cfg.assist.modes, traversal)
         self.assist_force, self.assist_torque = self.assist.wrench(
             self.base_quat,
             self.base_ang_vel,

@@ -347,19 +347,33 @@ def gait_joint_reference(
     return q0[:12] + offset
 
 
-def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
-    """exp(-2 |q_legs - q_ref|) - 0.2 min(|q_legs - q_ref|, 0.5), q_ref from `gait_joint_reference`
-    (striding with the forward command under `RewardConfig.gait_stride`; q0 for a robot held
-    still, `RewardConfig.gait_still_stance`; humanoid-gym's reference-joint term; |.| the
-    Euclidean norm over the 12 leg joints, rad)."""
+def scheduled_joint_reference(
+    phase: torch.Tensor,
+    q0: torch.Tensor,
+    command: torch.Tensor,
+    cfg: RewardConfig,
+    stride_rate: float | None = None,
+) -> torch.Tensor:
+    """(N, 12) the leg joint reference the gait terms hold each robot to: `gait_joint_reference`
+    of the clock's phase, striding with the forward command under `RewardConfig.gait_stride`
+    (which needs `stride_rate`, `gait_stride_rate`), and q0 for a robot held still under
+    `RewardConfig.gait_still_stance`."""
     forward, rate = None, None
     if cfg.gait_stride:
-        if s.gait_stride_rate is None:
+        if stride_rate is None:
             raise ValueError("RewardConfig.gait_stride needs StepState.gait_stride_rate (gait_stride_rate)")
-        forward, rate = s.command[:, 0], s.gait_stride_rate
-    ref = gait_joint_reference(s.gait_phase_or_raise(), s.q0, cfg, forward, rate)
+        forward, rate = command[:, 0], stride_rate
+    ref = gait_joint_reference(phase, q0, cfg, forward, rate)
     if cfg.gait_still_stance:
-        ref = torch.where(still_command(s.command, cfg)[:, None], s.q0[:12], ref)
+        ref = torch.where(still_command(command, cfg)[:, None], q0[:12], ref)
+    return ref
+
+
+def reward_gait_joint_ref(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """exp(-2 |q_legs - q_ref|) - 0.2 min(|q_legs - q_ref|, 0.5), q_ref from
+    `scheduled_joint_reference` (humanoid-gym's reference-joint term; |.| the Euclidean norm over
+    the 12 leg joints, rad)."""
+    ref = scheduled_joint_reference(s.gait_phase_or_raise(), s.q0, s.command, cfg, s.gait_stride_rate)
     err = torch.linalg.vector_norm(s.q[:, :12] - ref, dim=1)
     return torch.exp(-2.0 * err) - 0.2 * torch.clamp(err, max=0.5)
 
