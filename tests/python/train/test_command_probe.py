@@ -50,6 +50,7 @@ def test_a_dropped_robot_lands_its_feet_where_the_urdf_puts_them() -> None:
     of the pose (relative to the q0 place), and only once per foot, after its fall."""
     cfg = _env()
     cfg.num_envs = 2
+    cfg.terrain.kinds = ("flat",)
     env = KuavoEnv(cfg)
     pos, quat, q = start_poses(env)
     q = q.copy()

@@ -205,6 +205,28 @@ def test_zero_action_at_q0_stands_for_two_seconds_with_stiff_legs() -> None:
     env.close()
 
 
+@pytest.mark.parametrize("margin", [1.0, 0.0])
+def test_a_robot_at_the_terrain_s_edge_is_timed_out_not_failed(margin: float) -> None:
+    """Two standing robots, one moved 0.6 m inside the grid's rear edge (the Rust terrain's
+    bounds), one left mid-tile: with a 1 m margin the first episode ends as a time-out on the
+    next step (truncated, not terminated) and the other runs on; with no margin neither ends."""
+    cfg = small_config(("flat",), num_envs=2, domain_rand=DomainRandConfig(enabled=False))
+    stiffen_legs(cfg.robot)
+    cfg.termination.terrain_margin = margin
+    env = KuavoEnv(cfg)
+    env.reset()
+    (x0, _, _), _ = env.grid.terrain.bounds
+    pos = env.base_pos.clone()
+    pos[0, 0] = x0 + 0.6
+    env.place([0, 1], pos, env.base_quat.clone(), env.q.clone())
+    _, _, terminated, truncated, _ = env.step(torch.zeros(2, 26))
+    assert not terminated.any()
+    assert truncated.tolist() == [margin > 0.6, False]
+    env.close()
+    with pytest.raises(ValueError, match="terrain_margin"):
+        cfg.termination.__class__(terrain_margin=-1.0)
+
+
 def test_feet_flat_on_flat_ground_pay_no_foothold_penalty() -> None:
     """Standing on flat ground, both soles touch it and no toe ray sees an edge close ahead."""
     env = stiff_standing_env()

@@ -103,11 +103,23 @@ def test_zero_jitter_starts_every_trial_at_the_tile_start() -> None:
     env.close()
 
 
-def test_training_resets_are_not_jittered() -> None:
-    cfg = EnvConfig(num_envs=3, terrain=TerrainConfig(kinds=("flat", "stairs_up")))
+def test_training_resets_are_not_jittered_and_start_flat_robots_mid_tile() -> None:
+    """A stairs tile starts at its generator's start line; a flat one in the middle of the tile
+    (the Rust `TileInfo`'s origin plus half its size), where a robot has room to walk backward:
+    at the start line, 0.8 m from the grid's edge, a backward walker fell off the world."""
+    cfg = EnvConfig(num_envs=4, terrain=TerrainConfig(kinds=("flat", "stairs_up")))
     cfg.sim.nthread = 2
     env = KuavoEnv(cfg)
-    np.testing.assert_array_equal(env.base_pos[:, :2], env.grid.tiles.start[env.tile, :2])
+    infos = env.grid.terrain.tiles
+    for i, tile in enumerate(env.tile.tolist()):
+        info = infos[tile]
+        if info.kind == "flat":
+            centre = np.asarray(info.origin) + 0.5 * np.asarray(info.size)
+            np.testing.assert_allclose(env.base_pos[i, :2], centre)
+            assert np.linalg.norm(centre - np.asarray(info.start[:2])) > 3.0
+        else:
+            np.testing.assert_array_equal(env.base_pos[i, :2], info.start[:2])
+    assert {infos[t].kind for t in env.tile.tolist()} == {"flat", "stairs_up"}
     np.testing.assert_array_equal(env.q, np.tile(env.q0, (env.num_envs, 1)))
     env.close()
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 from stiff_legs import stiffen_legs
-from tgmp_train.envs import EnvConfig
+from tgmp_train.envs import EnvConfig, KuavoEnv
 from tgmp_train.envs.rewards import LEG_FLEX
 from tgmp_train.eval import walking
 from tgmp_train.eval.walking import (
@@ -48,6 +48,30 @@ def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     assert results["forward"].lin_vel_x_error == pytest.approx(0.5 - results["forward"].lin_vel_x, abs=1e-12)
     assert not results["turn_left"].passed and abs(results["turn_left"].yaw_rate_error - 0.5) < 0.1
     assert all(r.single_support == 0.0 for r in results.values())
+
+
+@pytest.mark.parametrize("duration", [20.0, 60.0])
+def test_trials_start_mid_grid_with_room_for_the_whole_trial_either_way(duration: float) -> None:
+    """The trials' flat grid (the Rust terrain's bounds) leaves every command's whole trial,
+    backward included, inside the terrain margin from the start in its middle; a grid with a
+    tile that is not flat is refused."""
+    cfg = WalkingEvalConfig(policy=Path("unused.pt"), trials=1, duration=duration, env=EnvConfig())
+    env_cfg = env_config(cfg)
+    env_cfg.num_envs = 1
+    env = KuavoEnv(env_cfg)
+    base, _, _ = walking.start_poses(env)
+    (x0, y0, _), (x1, y1, _) = env.grid.terrain.bounds
+    speed = max(abs(v) for v, _, _ in COMMANDS.values())
+    room = min(base[0, 0] - x0, x1 - base[0, 0]) - env_cfg.termination.terrain_margin
+    assert room > speed * duration, (room, speed * duration)
+    assert base[0, 1] == pytest.approx(0.5 * (y0 + y1))
+    env.close()
+    rough = EnvConfig(num_envs=1)
+    rough.terrain.kinds = ("flat", "stairs_up")
+    env = KuavoEnv(rough)
+    with pytest.raises(ValueError, match=r"flat grid; this one also holds \['stairs_up'\]"):
+        walking.start_poses(env)
+    env.close()
 
 
 def test_single_support_counts_a_lifted_foot() -> None:

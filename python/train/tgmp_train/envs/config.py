@@ -480,6 +480,14 @@ class TerminationConfig:
     """Fall: base height above the terrain under it below this, m."""
     max_tilt: float = 1.0
     """Fall: angle between base z and world z above this, rad."""
+    terrain_margin: float = 1.0
+    """Training: a base closer than this to the terrain grid's outer edge (in x or y) ends its
+    episode as a time-out (a truncation: leaving the terrain is no failure of the policy, and
+    without it a robot walking off the edge falls off the world), m."""
+
+    def __post_init__(self) -> None:
+        if not self.terrain_margin >= 0.0:
+            raise ValueError(f"TerminationConfig.terrain_margin must be >= 0 m, got {self.terrain_margin}")
 
 
 @dataclass

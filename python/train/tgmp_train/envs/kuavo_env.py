@@ -459,7 +459,8 @@ class KuavoEnv:
         `outcomes`, and a trial that reached its goal is finished without being either."""
         failed = torch.stack(list(flags.values())).any(dim=0)
         if not self.evaluation:
-            truncated = (self.episode_time >= self.cfg.termination.episode_length) & ~failed
+            timeout = self.episode_time >= self.cfg.termination.episode_length
+            truncated = (timeout | self._near_terrain_edge()) & ~failed
             return failed, truncated, failed | truncated
         reached = crossed_goal(self._tiles, self.tile, self.base_pos[:, :2])
         outcome = evaluation_outcome(flags, reached, self.episode_time, self.cfg.evaluation.time_limit)
@@ -469,6 +470,14 @@ class KuavoEnv:
         kinds = self.grid.tiles.kinds[host(self.tile)[done_ids]]
         self.outcomes.extend(zip(kinds.tolist(), host(outcome)[done_ids].tolist(), strict=True))
         return failed, outcome == Outcome.TIMEOUT, done
+
+    def _near_terrain_edge(self) -> torch.Tensor:
+        """(N,) whether a base is within `TerminationConfig.terrain_margin` of the terrain grid's
+        outer edge in x or y."""
+        (x0, y0, _), (x1, y1, _) = self.grid.terrain.bounds
+        margin = self.cfg.termination.terrain_margin
+        x, y = self.base_pos[:, 0], self.base_pos[:, 1]
+        return (x < x0 + margin) | (x > x1 - margin) | (y < y0 + margin) | (y > y1 - margin)
 
     def _rewards(self, s: StepState, log: dict[str, float]) -> torch.Tensor:
         """(N,) total reward of this step; each weighted term logged and summed per episode."""
@@ -674,7 +683,11 @@ class KuavoEnv:
                 )
             )
         else:
-            start, heading, q = self._tiles.start[tile], self._tiles.heading[tile], self.q0
+            # A tile that is crossed starts at its start line; on the others (flat) the robot
+            # starts in the middle, with room to walk backward as well as forward.
+            traversal = self._tiles.traversal[tile][:, None]
+            start = torch.where(traversal, self._tiles.start[tile], self._tiles.center[tile])
+            heading, q = self._tiles.heading[tile], self.q0
         qpos = self._qpos0.repeat(k, 1)
         r = self.layout.qpos_root
         qpos[:, r : r + 3] = start

@@ -30,6 +30,9 @@ class TileTable:
         goal: (T, 3) a point of the goal line, m.
         goal_direction: (T, 2) unit direction in which the goal line is crossed.
         size: (T, 2) tile extent along x and y, m.
+        center: (T, 3) the tile's centre (x, y, from its origin and size) at the start's ground z:
+            where a training robot on a tile that is not crossed (flat) spawns, with room to walk
+            any way.
         traversal: (T,) whether the tile is crossed forward towards its goal line at the traverse speed
             (every training kind but flat; every evaluation tile, flat included).
 
@@ -43,6 +46,7 @@ class TileTable:
     goal: np.ndarray | torch.Tensor
     goal_direction: np.ndarray | torch.Tensor
     size: np.ndarray | torch.Tensor
+    center: np.ndarray | torch.Tensor
     traversal: np.ndarray | torch.Tensor
 
     def to(self, device: torch.device) -> TileTable:
@@ -131,12 +135,17 @@ def _tile_table(tiles: list, flat_traversal: bool) -> TileTable:
         return [getattr(t, name) for t in tiles]
 
     kinds = np.array(attr("kind"))
+    start = np.array(attr("start"), dtype=np.float64)
+    size = np.array(attr("size"), dtype=np.float64)
+    center = start.copy()
+    center[:, :2] = np.array(attr("origin"), dtype=np.float64) + 0.5 * size
     return TileTable(
         kinds=kinds,
-        start=np.array(attr("start"), dtype=np.float64),
+        start=start,
         heading=np.array(attr("heading"), dtype=np.float64),
         goal=np.array(attr("goal"), dtype=np.float64),
         goal_direction=np.array(attr("goal_direction"), dtype=np.float64),
-        size=np.array(attr("size"), dtype=np.float64),
+        size=size,
+        center=center,
         traversal=(kinds != "flat") | flat_traversal,
     )

@@ -21,6 +21,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -155,13 +156,18 @@ def policy_env_config(policy: Path | None, env: EnvConfig, from_run: bool, assis
 
 def env_config(cfg: WalkingEvalConfig) -> EnvConfig:
     """The environment of the trials: the policy's (`policy_env_config`) on flat ground, pushes
-    off, commands held, one robot per trial and command."""
+    off, commands held, one robot per trial and command, and enough flat rows that a robot
+    starting in the middle (`start_poses`) and walking any command's speed for the whole trial
+    stays `TerminationConfig.terrain_margin` inside the grid."""
     env = policy_env_config(cfg.policy, cfg.env, cfg.env_from_run, cfg.assist_level)
     env.num_envs = cfg.trials * len(COMMANDS)
     env.seed = cfg.seed
     env.sim.nthread = cfg.threads
     env.terrain.kinds = ("flat",)
     env.terrain.curriculum = False
+    speed = max(abs(v) for v, _, _ in COMMANDS.values())
+    reach = 2.0 * (speed * (cfg.duration + 1.0) + env.termination.terrain_margin + 1.0)
+    env.terrain.num_rows = max(env.terrain.num_rows, math.ceil(reach / env.terrain.tile_size))
     env.domain_rand.push_interval = 0.0
     env.commands.resample_time = 1e9
     env.termination.episode_length = cfg.duration + 1.0
@@ -169,10 +175,19 @@ def env_config(cfg: WalkingEvalConfig) -> EnvConfig:
 
 
 def start_poses(env: KuavoEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every robot at rest at q0 on its spawn point, facing +x."""
+    """Every robot at rest at q0 in the middle of the flat grid, facing +x (as much room behind
+    it as in front: the backward command walks as far as it can).
+
+    Raises:
+        ValueError: The grid holds a tile that is not flat (`env_config` builds a flat one).
+    """
+    kinds = sorted(set(env.grid.tiles.kinds.tolist()) - {"flat"})
+    if kinds:
+        raise ValueError(f"the walking trials start on a flat grid; this one also holds {kinds}")
     n = env.num_envs
+    (x0, y0, _), (x1, y1, _) = env.grid.terrain.bounds
     base = np.zeros((n, 3))
-    base[:, :2] = env.spawn_xy.cpu().numpy()
+    base[:, :2] = [0.5 * (x0 + x1), 0.5 * (y0 + y1)]
     base[:, 2] = env.base_pos[:, 2].cpu().numpy()
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     return base, quat, np.tile(env.q0.cpu().numpy(), (n, 1))
