@@ -9,7 +9,7 @@ import tgmp
 import torch
 from stiff_legs import stiffen_legs
 from tgmp_train.envs import PRIVILEGED_DIM, EnvConfig, KuavoEnv, Outcome
-from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerrainConfig
+from tgmp_train.envs.config import DomainRandConfig, EvalConfig, TerminationConfig, TerrainConfig
 from tgmp_train.envs.rewards import feet_neutral_xy, gait_stance, gait_stride_rate
 
 KINDS = TerrainConfig().kinds
@@ -224,7 +224,7 @@ def test_a_robot_at_the_terrain_s_edge_is_timed_out_not_failed(margin: float) ->
     assert truncated.tolist() == [margin > 0.6, False]
     env.close()
     with pytest.raises(ValueError, match="terrain_margin"):
-        cfg.termination.__class__(terrain_margin=-1.0)
+        TerminationConfig(terrain_margin=-1.0)
 
 
 def test_feet_flat_on_flat_ground_pay_no_foothold_penalty() -> None:

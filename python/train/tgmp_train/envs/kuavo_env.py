@@ -157,7 +157,10 @@ class KuavoEnv:
             self.gait_stride_rate = gait_stride_rate(self.robot_spec, np.asarray(cfg.robot.q0), stance)
         neutral = feet_neutral_xy(self.robot_spec, np.asarray(cfg.robot.q0))
         self.feet_neutral_xy = torch.as_tensor(neutral, dtype=torch.float64, device=self.sim_device)
-        self._terrain_floor = self.grid.terrain.bounds[0][2]
+        (x0, y0, self._terrain_floor), (x1, y1, _) = self.grid.terrain.bounds
+        margin = cfg.termination.terrain_margin
+        self._inner_xy = (x0 + margin, y0 + margin, x1 - margin, y1 - margin)
+        """The bases' planar range before the grid's edge times an episode out (`_near_terrain_edge`)."""
         self._foot = tgmp.FootGeometry.kuavo()
         ri = cfg.reference_init
         self.reference: ReferenceFrames | None = None
@@ -474,10 +477,9 @@ class KuavoEnv:
     def _near_terrain_edge(self) -> torch.Tensor:
         """(N,) whether a base is within `TerminationConfig.terrain_margin` of the terrain grid's
         outer edge in x or y."""
-        (x0, y0, _), (x1, y1, _) = self.grid.terrain.bounds
-        margin = self.cfg.termination.terrain_margin
+        x0, y0, x1, y1 = self._inner_xy
         x, y = self.base_pos[:, 0], self.base_pos[:, 1]
-        return (x < x0 + margin) | (x > x1 - margin) | (y < y0 + margin) | (y > y1 - margin)
+        return (x < x0) | (x > x1) | (y < y0) | (y > y1)
 
     def _rewards(self, s: StepState, log: dict[str, float]) -> torch.Tensor:
         """(N,) total reward of this step; each weighted term logged and summed per episode."""
