@@ -48,19 +48,84 @@ RECIPE_COMMANDS: dict[str, type] = {"train-policy": TrainPolicyConfig, "train-ex
 logger = logging.getLogger("tgmp_train")
 
 Command = (
-    Annotated[TrainExpertConfig, tyro.conf.subcommand("train-expert")]
-    | Annotated[CollectConfig, tyro.conf.subcommand("collect")]
-    | Annotated[PriorConfig, tyro.conf.subcommand("train-prior")]
-    | Annotated[TrainPolicyConfig, tyro.conf.subcommand("train-policy")]
-    | Annotated[ExportConfig, tyro.conf.subcommand("export")]
-    | Annotated[retarget.RetargetArgs, tyro.conf.subcommand("retarget")]
-    | Annotated[motion_collect.CollectConfig, tyro.conf.subcommand("collect-motions")]
-    | Annotated[report.ReportConfig, tyro.conf.subcommand("eval")]
-    | Annotated[walking.WalkingEvalConfig, tyro.conf.subcommand("eval-walking")]
-    | Annotated[sim2sim.Sim2SimConfig, tyro.conf.subcommand("sim2sim")]
-    | Annotated[render.RenderArgs, tyro.conf.subcommand("render")]
-    | Annotated[curves.CurvesConfig, tyro.conf.subcommand("curves")]
-    | Annotated[pipeline.PipelineArgs, tyro.conf.subcommand("pipeline")]
+    Annotated[
+        TrainExpertConfig,
+        tyro.conf.subcommand(
+            "train-expert",
+            description="a privileged expert on one terrain, AMP-styled by that terrain's motions",
+        ),
+    ]
+    | Annotated[
+        CollectConfig,
+        tyro.conf.subcommand(
+            "collect", description="roll out a privileged expert and write its state-terrain dataset"
+        ),
+    ]
+    | Annotated[
+        PriorConfig,
+        tyro.conf.subcommand(
+            "train-prior",
+            description="train the T-GMP prior (the conditional beta-VAE) on state-terrain datasets",
+        ),
+    ]
+    | Annotated[
+        TrainPolicyConfig,
+        tyro.conf.subcommand(
+            "train-policy",
+            description="train the unified terrain-conditioned policy, or a baseline or ablation",
+        ),
+    ]
+    | Annotated[
+        ExportConfig,
+        tyro.conf.subcommand("export", description="write a trained policy to ONNX with its tgmp.contract"),
+    ]
+    | Annotated[
+        retarget.RetargetArgs,
+        tyro.conf.subcommand(
+            "retarget", description="retarget a human BVH clip to the robot, written as a GMR pickle"
+        ),
+    ]
+    | Annotated[
+        motion_collect.CollectConfig,
+        tyro.conf.subcommand(
+            "collect-motions",
+            description="play motion files back kinematically on a terrain and write a dataset",
+        ),
+    ]
+    | Annotated[
+        report.ReportConfig,
+        tyro.conf.subcommand(
+            "eval", description="evaluate policies on the evaluation terrains: the paper's tables and figures"
+        ),
+    ]
+    | Annotated[
+        walking.WalkingEvalConfig,
+        tyro.conf.subcommand(
+            "eval-walking", description="the flat-ground walking milestone: stay up and track five commands"
+        ),
+    ]
+    | Annotated[
+        sim2sim.Sim2SimConfig,
+        tyro.conf.subcommand(
+            "sim2sim", description="the MuJoCo robot over iceoryx2, with the runtime started by --runtime"
+        ),
+    ]
+    | Annotated[
+        render.RenderArgs,
+        tyro.conf.subcommand(
+            "render", description="render a policy rollout (or zero actions) to MP4 or PNG frames"
+        ),
+    ]
+    | Annotated[
+        curves.CurvesConfig,
+        tyro.conf.subcommand("curves", description="plot training curves of one or more runs"),
+    ]
+    | Annotated[
+        pipeline.PipelineArgs,
+        tyro.conf.subcommand(
+            "pipeline", description="run (or continue) a pipeline config: experts to evaluation report"
+        ),
+    ]
 )
 
 #: The subcommands that are a module's own command, by config class: the handler runs it.

@@ -41,3 +41,39 @@ def test_retarget_names_a_malformed_bvh(tmp_path: Path) -> None:
     with pytest.raises(MotionFormatError, match="bad.bvh"):
         cli.run(RetargetArgs(bvh=bad, output=tmp_path / "out.pkl"))
     assert not (tmp_path / "out.pkl").exists()
+
+
+def test_the_top_level_help_says_what_each_subcommand_does(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as stop:
+        cli.parse(["--help"])
+    assert stop.value.code == 0
+    listing = " ".join(capsys.readouterr().out.replace("│", " ").split())
+    for name in ("train-policy", "eval-walking", "sim2sim", "render", "curves", "pipeline"):
+        assert name in listing
+    assert "the flat-ground walking milestone" in listing
+    assert "plot training curves" in listing
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "train-expert",
+        "collect",
+        "train-prior",
+        "train-policy",
+        "export",
+        "retarget",
+        "collect-motions",
+        "eval",
+        "eval-walking",
+        "sim2sim",
+        "render",
+        "curves",
+        "pipeline",
+    ],
+)
+def test_every_subcommand_prints_its_help(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as stop:
+        cli.parse([name, "--help"])
+    assert stop.value.code == 0
+    assert f"{name} [-h]" in capsys.readouterr().out
