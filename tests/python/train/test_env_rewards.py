@@ -165,6 +165,8 @@ EXPECTED_ROBOT0 = {
     # the left foot lands after 0.5 s; asked for (0, 0.1) + 0.4 / 2 * (1.0, -0.1) = (0.2, 0.08),
     # it lands at (0.15, 0.1): 0.05^2 + 0.02^2 = 0.0029 m^2 off; the right foot is in the air
     "feet_placement": math.exp(-0.0029 / 0.0025),
+    # robot 0 is commanded to move: its feet's speed costs nothing
+    "stand_still": 0.0,
 }
 
 
@@ -258,6 +260,23 @@ def test_single_stance_is_capped_and_needs_exactly_one_foot_down() -> None:
     assert float(REWARD_TERMS["single_stance"](both, CFG)[0]) == 0.0
     still = dataclasses.replace(s, command=torch.zeros((2, 3), dtype=torch.float64))
     assert float(REWARD_TERMS["single_stance"](still, CFG)[0]) == 0.0
+
+
+def test_stand_still_charges_the_feet_speed_of_a_robot_told_to_stand() -> None:
+    s = constructed_state()
+    foot_vel = s.foot_vel.clone()
+    foot_vel[1, 0] = torch.tensor([0.3, 0.0, 0.4], dtype=torch.float64)  # 0.5 m/s, in contact or not
+    foot_vel[1, 1] = torch.tensor([0.0, -0.12, 0.0], dtype=torch.float64)
+    moved = dataclasses.replace(s, foot_vel=foot_vel)
+    assert float(REWARD_TERMS["stand_still"](moved, CFG)[1]) == pytest.approx(0.62, abs=1e-12)
+    # Planted feet cost nothing; a turn on the spot or a creep above moving_command is motion.
+    assert float(REWARD_TERMS["stand_still"](s, CFG)[1]) == 0.0
+    for command in ([0.0, 0.0, 0.5], [0.0, 0.15, 0.0]):
+        told = dataclasses.replace(moved, command=torch.tensor([command] * 2, dtype=torch.float64))
+        assert float(REWARD_TERMS["stand_still"](told, CFG)[1]) == 0.0
+    # Below moving_command a command still asks to stand.
+    slow = dataclasses.replace(moved, command=torch.tensor([[0.05, 0.0, 0.0]] * 2, dtype=torch.float64))
+    assert float(REWARD_TERMS["stand_still"](slow, CFG)[1]) == pytest.approx(0.62, abs=1e-12)
 
 
 def test_gait_terms_follow_the_clock_schedule() -> None:

@@ -386,6 +386,11 @@ class RewardTermWeights:
     planar velocity (Raibert's foot placement: a stance foot that lands there passes under the
     hip at the commanded speed, as far in front as it ends behind; a backward command asks for a
     landing behind the hip; 0 = off)."""
+    stand_still: float = term(0.0, "reg")
+    """Opt-in, not in the paper: sum_feet |v^foot| (the sole centre's speed, m/s) while the
+    command asks for no motion (`RewardConfig.moving_command`, as the gait terms' still stance):
+    a robot told to stand is charged for every foot it moves, so it stands on planted feet
+    instead of stepping in place (a stepping stand wanders; weight negative; 0 = off)."""
 
 
 @dataclass

@@ -404,6 +404,12 @@ def reward_feet_placement(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     return torch.sum(torch.exp(-err / cfg.placement_sigma) * s.placement_landed, dim=1)
 
 
+def reward_stand_still(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """sum_feet |v^foot| * 1[still command] (`still_command`), m/s."""
+    speed = torch.sum(torch.linalg.vector_norm(s.foot_vel, dim=2), dim=1)
+    return speed * still_command(s.command, cfg)
+
+
 def reward_base_height(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """(h - base_height_target)^2 of the base's height above the terrain under it, m^2 (the
     error capped at 1 m, so a base above a gap costs a bounded amount)."""
@@ -440,6 +446,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "swing_height": reward_swing_height,
     "gait_joint_ref": reward_gait_joint_ref,
     "feet_placement": reward_feet_placement,
+    "stand_still": reward_stand_still,
 }
 
 
