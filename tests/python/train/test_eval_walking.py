@@ -152,10 +152,15 @@ def test_an_assisted_evaluation_records_its_level_and_gives_no_milestone_verdict
     monkeypatch.setattr(walking, "evaluate", lambda cfg: dict.fromkeys(COMMANDS, passing))
     for level, verdict, line in ((0.0, True, "milestone: passed"), (0.5, False, "not judged")):
         output = tmp_path / f"eval_{level}.json"
-        walking.execute(WalkingEvalConfig(policy=tmp_path / "p.onnx", assist_level=level, output=output))
+        walking.execute(
+            WalkingEvalConfig(
+                policy=tmp_path / "p.onnx", assist_level=level, output=output, trials=32, seed=7
+            )
+        )
         assert line in capsys.readouterr().out
         payload = json.loads(output.read_text())
         assert payload["passed"] is verdict and payload["assist_level"] == level
+        assert (payload["trials"], payload["duration"], payload["seed"]) == (32, 20.0, 7)
 
 
 def _privileged_checkpoint(path: Path) -> torch.nn.Module:

@@ -298,6 +298,9 @@ def execute(cfg: WalkingEvalConfig) -> None:
             "policy": str(cfg.policy),
             "assist_level": cfg.assist_level,
             "privileged": cfg.privileged,
+            "trials": cfg.trials,
+            "duration": cfg.duration,
+            "seed": cfg.seed,
             "passed": verdict,
             "commands": {
                 k: {
