@@ -4,7 +4,8 @@
 #   tools/evaluate_arms.sh OUT NAME [NAME...]
 #
 # Watches $TGMP_RUNS/NAME (default ~/.cache/tgmp/runs/NAME) for checkpoints model_<N>.pt with N a
-# multiple of EVERY (default 50) and at least FROM (default 0) that have no evaluation in OUT yet.
+# multiple of EVERY (default 50) and at least FROM (default 0) that have no evaluation in OUT yet,
+# once the run has written its manifest.json (which gives eval-walking the run's environment).
 # For each, every named run that is training (NAME/pid, from tools/campaign.sh) is paused
 # (SIGSTOP) so the evaluation gets the cores, `tgmp-train eval-walking` writes
 # OUT/eval_NAME_<N>.json (64 trials per command unless TRIALS says otherwise), and the runs are
@@ -44,6 +45,9 @@ trap 'exit 143' TERM  # both through the EXIT trap: the arms run again
 while true; do
   todo=()
   for name in "${names[@]}"; do
+    # eval-walking builds a checkpoint's environment from the run's manifest.json; a folder seeded
+    # with a copied checkpoint has none until its run writes its first one.
+    [[ -f "$root/$name/manifest.json" ]] || continue
     for ckpt in "$root/$name"/model_*.pt; do
       [[ -e "$ckpt" ]] || continue
       n=$(basename "$ckpt" .pt)

@@ -93,10 +93,12 @@ def test_the_arms_are_paused_for_each_evaluation_and_resumed(
     _write_eval(template, monkeypatch)
     arm = subprocess.Popen(["sleep", "600"])
     try:
-        for name in ("a", "b"):
+        for name in ("a", "b", "c"):
             (runs / name).mkdir(parents=True)
             for n in (50, 75, 100, 150):
                 (runs / name / f"model_{n}.pt").write_bytes(b"")
+            if name != "c":  # c: seeded with copied checkpoints, its run has written no manifest yet
+                (runs / name / "manifest.json").write_text("{}")
         (runs / "a" / "pid").write_text(f"{arm.pid}\n")
         (runs / "b" / "pid").write_text("999999999\n")  # a run that is not training: nothing to pause
         fake = tmp_path / "fake-train"
@@ -120,12 +122,12 @@ def test_the_arms_are_paused_for_each_evaluation_and_resumed(
         fake.chmod(0o755)
         env = dict(os.environ, TGMP_RUNS=str(runs), TGMP_TRAIN=str(fake), FROM="100", ONCE="1")
         env["PYTHON"] = sys.executable
-        script = [str(TOOLS / "evaluate_arms.sh"), str(out), "a", "b"]
+        script = [str(TOOLS / "evaluate_arms.sh"), str(out), "a", "b", "c"]
         done = subprocess.run(script, env=env, capture_output=True, text=True, timeout=120)
         assert done.returncode == 0, done.stderr
         states = sorted((tmp_path / "states.txt").read_text().split("\n")[:-1])
-        # model_50 is below FROM, model_75 no multiple of 50: only 100 and 150 of each run, and
-        # the training process was stopped (T) during every one of them.
+        # model_50 is below FROM, model_75 no multiple of 50: only 100 and 150 of each run with a
+        # manifest, and the training process was stopped (T) during every one of them.
         assert states == ["amodel_100 T", "amodel_150 T", "bmodel_100 T", "bmodel_150 T"]
         assert _state(arm.pid) != "T", "the arm must run again after the evaluations"
         assert sorted(p.name for p in out.glob("eval_*.json")) == [
