@@ -115,6 +115,44 @@ def test_the_mean_velocity_term_averages_each_robot_s_last_steps_since_its_reset
     env.close()
 
 
+def test_the_stand_position_term_pays_the_drift_from_where_each_still_command_began() -> None:
+    cfg = small_config(("flat",), num_envs=3)
+    cfg.rewards.weights.stand_position = 1.0
+    cfg.rewards.stand_sigma = 0.02
+    cfg.commands.resample_time = 1e9
+    env = KuavoEnv(cfg)
+    env.reset()
+    g = torch.Generator().manual_seed(5)
+    anchors: list[np.ndarray | None] = [None, None, None]
+    checked = re_anchored = 0
+    for k in range(150):
+        # Robot 0 stands throughout, robot 1 walks and then stands, robot 2 stands, turns, stands.
+        moving = [False, k < 60, 50 <= k < 90]
+        command = np.array([[0.4 if m else 0.0, 0.0, 0.0] for m in moving])
+        env.commands[:] = torch.as_tensor(command, dtype=env.commands.dtype)
+        _, _, terminated, truncated, info = env.step(0.5 * torch.randn(3, 26, generator=g))
+        xy = env.base_pos[:, :2].numpy().copy()
+        for i in range(3):
+            if moving[i]:
+                anchors[i] = None
+            elif anchors[i] is None:
+                anchors[i] = xy[i].copy()  # the first policy step of the still command
+                re_anchored += k > 0
+        done = (terminated | truncated).numpy()
+        if not done.any():
+            paid = [
+                0.0 if a is None else np.exp(-np.sum((xy[i] - a) ** 2) / 0.02) for i, a in enumerate(anchors)
+            ]
+            assert info["log"]["reward/stand_position"] == pytest.approx(env.dt * np.mean(paid), rel=1e-9)
+            checked += 1
+        for i in np.flatnonzero(done):
+            anchors[i] = None  # a reset robot anchors again on its next step
+    moved = np.linalg.norm(env.base_pos[0, :2].numpy() - anchors[0]) if anchors[0] is not None else 0.0
+    assert checked > 100 and re_anchored >= 2, (checked, re_anchored)
+    assert moved > 0.0  # the random actions moved the standing robot off its anchor: the term was exercised
+    env.close()
+
+
 def test_the_stride_reference_takes_its_rate_from_the_clock_and_the_urdf() -> None:
     cfg = small_config(("flat",))
     cfg.rewards.gait_stride = True

@@ -101,6 +101,8 @@ def constructed_state() -> StepState:
     )
     # The landings the feet-placement term pays: robot 0's left foot's, robot 1's left foot's.
     values["placement_landed"] = np.array([[True, False], [True, False]])
+    # Robot 0 moves (its offset is the environment's zero); robot 1 stands where it began.
+    values["stand_offset"] = np.array([[0.0, 0.0], [0.0, 0.0]])
     tensors = {name: torch.from_numpy(value) for name, value in values.items()}
     return StepState(**tensors, stance_seconds=0.4)
 
@@ -167,6 +169,8 @@ EXPECTED_ROBOT0 = {
     "feet_placement": math.exp(-0.0029 / 0.0025),
     # robot 0 is commanded to move: its feet's speed costs nothing
     "stand_still": 0.0,
+    # robot 0 is commanded to move: no stand to hold
+    "stand_position": 0.0,
 }
 
 
@@ -277,6 +281,19 @@ def test_stand_still_charges_the_feet_speed_of_a_robot_told_to_stand() -> None:
     # Below moving_command a command still asks to stand.
     slow = dataclasses.replace(moved, command=torch.tensor([[0.05, 0.0, 0.0]] * 2, dtype=torch.float64))
     assert float(REWARD_TERMS["stand_still"](slow, CFG)[1]) == pytest.approx(0.62, abs=1e-12)
+
+
+def test_stand_position_pays_a_stand_for_staying_where_it_began() -> None:
+    s = constructed_state()
+    cfg = dataclasses.replace(CFG, stand_sigma=0.01)
+    assert float(REWARD_TERMS["stand_position"](s, cfg)[1]) == 1.0
+    drifted = dataclasses.replace(
+        s, stand_offset=torch.tensor([[0.0, 0.0], [0.06, -0.08]], dtype=torch.float64)
+    )
+    # 0.1 m from where the stand began, sigma 0.01 m^2
+    assert float(REWARD_TERMS["stand_position"](drifted, cfg)[1]) == pytest.approx(math.exp(-1.0), rel=1e-12)
+    with pytest.raises(ValueError, match="stand_offset"):
+        REWARD_TERMS["stand_position"](dataclasses.replace(s, stand_offset=None), cfg)
 
 
 def test_gait_terms_follow_the_clock_schedule() -> None:

@@ -391,6 +391,11 @@ class RewardTermWeights:
     command asks for no motion (`RewardConfig.moving_command`, as the gait terms' still stance):
     a robot told to stand is charged for every foot it moves, so it stands on planted feet
     instead of stepping in place (a stepping stand wanders; weight negative; 0 = off)."""
+    stand_position: float = term(0.0, "reg")
+    """Opt-in, not in the paper: exp(-|p_xy - p*_xy|^2 / `RewardConfig.stand_sigma`) while the
+    command asks for no motion, with p_xy the base's planar position and p*_xy where it was on
+    the first policy step of that command (`StepState.stand_offset`): what the walking
+    milestone's stand measures, the drift from where the stand began (0 = off)."""
 
 
 @dataclass
@@ -405,6 +410,8 @@ class RewardConfig:
     """Denominator of the tracking exponentials, (m/s)^2 and (rad/s)^2 (1 = the paper's form)."""
     tracking_sigma_mean: float = 0.01
     """Denominator of the `lin_vel_tracking_mean` exponential, (m/s)^2."""
+    stand_sigma: float = 0.01
+    """Denominator of the `stand_position` exponential, m^2 (a 10 cm drift keeps exp(-1) of it)."""
     velocity_window: int = 40
     """Policy steps over which `lin_vel_tracking_mean` averages the planar base velocity (40: the
     walking recipes' gait period, one stride)."""
@@ -467,6 +474,8 @@ class RewardConfig:
             )
         if not self.tracking_sigma_mean > 0.0:
             raise ValueError(f"RewardConfig.tracking_sigma_mean must be > 0, got {self.tracking_sigma_mean}")
+        if not self.stand_sigma > 0.0:
+            raise ValueError(f"RewardConfig.stand_sigma must be > 0 m^2, got {self.stand_sigma}")
 
 
 @dataclass

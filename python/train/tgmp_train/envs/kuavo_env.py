@@ -62,6 +62,7 @@ from tgmp_train.envs.rewards import (
     gait_stride_rate,
     scheduled_joint_reference,
     scheduled_stance,
+    still_command,
 )
 from tgmp_train.envs.scene import ROBOT_PREFIX, build_scene
 from tgmp_train.envs.terminations import Outcome, evaluation_outcome, termination_flags
@@ -239,6 +240,10 @@ class KuavoEnv:
         self.velocity_history = torch.zeros((n, cfg.rewards.velocity_window, 2), **f64)
         self.velocity_count = torch.zeros(n, **f64)
         self._velocity_slot = 0
+        # Where each robot's current still command began (`stand_position`): its planar base
+        # position on that command's first policy step; `standing` marks a robot anchored so.
+        self.stand_anchor = torch.zeros((n, 2), **f64)
+        self.standing = torch.zeros(n, dtype=torch.bool, device=dev)
         self.episode_sums: dict[str, torch.Tensor] = {}
         self.outcomes: list[tuple[str, int]] = []
 
@@ -577,6 +582,10 @@ class KuavoEnv:
             self.velocity_history[:, self._velocity_slot] = self.base_lin_vel[:, :2]
             self._velocity_slot = (self._velocity_slot + 1) % window
             self.velocity_count = torch.clamp(self.velocity_count + 1.0, max=window)
+            still = still_command(self.commands, self.cfg.rewards)
+            anchor = still & ~self.standing
+            self.stand_anchor[anchor] = self.base_pos[anchor, :2]
+            self.standing = still
 
     def _geometry(self) -> None:
         """One tgmp batch call each, on the host: downward rays, height scan, foothold distances."""
@@ -633,6 +642,7 @@ class KuavoEnv:
             feet_neutral_xy=self.feet_neutral_xy,
             stance_seconds=self.stance_seconds,
             placement_landed=self.placement_landed,
+            stand_offset=torch.where(self.standing[:, None], self.base_pos[:, :2] - self.stand_anchor, 0.0),
         )
 
     def placement_landings(self) -> torch.Tensor:
@@ -721,6 +731,7 @@ class KuavoEnv:
         self.feet_contact_time[ids] = 0.0
         self.velocity_history[ids] = 0.0
         self.velocity_count[ids] = 0.0
+        self.standing[ids] = False
         self.episode_time[ids] = 0.0
         self.episode_steps[ids] = 0
         traversal = self._tiles.traversal[self.tile[ids]]

@@ -68,6 +68,9 @@ class StepState:
         feet_neutral_xy: (2, 2) the same at q0 for a base at rest (`feet_neutral_xy`), m (None
             only in states built without it).
         stance_seconds: a foot's stance duration of the gait clock, s; None without a clock.
+        stand_offset: (N, 2) the base's planar position (world frame) less where it was on the
+            first policy step of its current still command (`still_command`), m; zero for a
+            robot whose command moves (None only in states built without it).
         placement_landed: (N, 2) the landings the `feet_placement` term pays
             (`KuavoEnv.placement_landings`: after `RewardConfig.placement_min_air_time` in the
             air, the first of the foot since its scheduled swing began), None when not tracked.
@@ -105,6 +108,7 @@ class StepState:
     feet_neutral_xy: torch.Tensor | None = None
     stance_seconds: float | None = None
     placement_landed: torch.Tensor | None = None
+    stand_offset: torch.Tensor | None = None
     _foothold: dict[tuple[float, float], tuple[torch.Tensor, torch.Tensor]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
@@ -410,6 +414,16 @@ def reward_stand_still(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     return speed * still_command(s.command, cfg)
 
 
+def reward_stand_position(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """exp(-|stand_offset|^2 / stand_sigma) * 1[still command]."""
+    if s.stand_offset is None:
+        raise ValueError(
+            "the stand_position term needs StepState.stand_offset (KuavoEnv.step_state builds it)"
+        )
+    err = torch.sum(s.stand_offset**2, dim=1)
+    return torch.exp(-err / cfg.stand_sigma) * still_command(s.command, cfg)
+
+
 def reward_base_height(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """(h - base_height_target)^2 of the base's height above the terrain under it, m^2 (the
     error capped at 1 m, so a base above a gap costs a bounded amount)."""
@@ -447,6 +461,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "gait_joint_ref": reward_gait_joint_ref,
     "feet_placement": reward_feet_placement,
     "stand_still": reward_stand_still,
+    "stand_position": reward_stand_position,
 }
 
 
