@@ -22,7 +22,9 @@ shipped in ``tgmp_train/recipes``) that replaces the defaults; flags after it ov
 
 from __future__ import annotations
 
+import functools
 import logging
+import operator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -47,85 +49,55 @@ RECIPE_COMMANDS: dict[str, type] = {"train-policy": TrainPolicyConfig, "train-ex
 
 logger = logging.getLogger("tgmp_train")
 
-Command = (
-    Annotated[
+#: Every subcommand: its name, its config class and what `tgmp-train --help` says it does.
+SUBCOMMANDS: tuple[tuple[str, type, str], ...] = (
+    (
+        "train-expert",
         TrainExpertConfig,
-        tyro.conf.subcommand(
-            "train-expert",
-            description="a privileged expert on one terrain, AMP-styled by that terrain's motions",
-        ),
-    ]
-    | Annotated[
-        CollectConfig,
-        tyro.conf.subcommand(
-            "collect", description="roll out a privileged expert and write its state-terrain dataset"
-        ),
-    ]
-    | Annotated[
+        "a privileged expert on one terrain, AMP-styled by that terrain's motions",
+    ),
+    ("collect", CollectConfig, "roll out a privileged expert and write its state-terrain dataset"),
+    (
+        "train-prior",
         PriorConfig,
-        tyro.conf.subcommand(
-            "train-prior",
-            description="train the T-GMP prior (the conditional beta-VAE) on state-terrain datasets",
-        ),
-    ]
-    | Annotated[
+        "train the T-GMP prior (the conditional beta-VAE) on state-terrain datasets",
+    ),
+    (
+        "train-policy",
         TrainPolicyConfig,
-        tyro.conf.subcommand(
-            "train-policy",
-            description="train the unified terrain-conditioned policy, or a baseline or ablation",
-        ),
-    ]
-    | Annotated[
-        ExportConfig,
-        tyro.conf.subcommand("export", description="write a trained policy to ONNX with its tgmp.contract"),
-    ]
-    | Annotated[
-        retarget.RetargetArgs,
-        tyro.conf.subcommand(
-            "retarget", description="retarget a human BVH clip to the robot, written as a GMR pickle"
-        ),
-    ]
-    | Annotated[
+        "train the unified terrain-conditioned policy, or a baseline or ablation",
+    ),
+    ("export", ExportConfig, "write a trained policy to ONNX with its tgmp.contract"),
+    ("retarget", retarget.RetargetArgs, "retarget a human BVH clip to the robot, written as a GMR pickle"),
+    (
+        "collect-motions",
         motion_collect.CollectConfig,
-        tyro.conf.subcommand(
-            "collect-motions",
-            description="play motion files back kinematically on a terrain and write a dataset",
-        ),
-    ]
-    | Annotated[
+        "play motion files back kinematically on a terrain and write a dataset",
+    ),
+    (
+        "eval",
         report.ReportConfig,
-        tyro.conf.subcommand(
-            "eval", description="evaluate policies on the evaluation terrains: the paper's tables and figures"
-        ),
-    ]
-    | Annotated[
+        "evaluate policies on the evaluation terrains: the paper's tables and figures",
+    ),
+    (
+        "eval-walking",
         walking.WalkingEvalConfig,
-        tyro.conf.subcommand(
-            "eval-walking", description="the flat-ground walking milestone: stay up and track five commands"
-        ),
-    ]
-    | Annotated[
+        "the flat-ground walking milestone: stay up and track five commands",
+    ),
+    (
+        "sim2sim",
         sim2sim.Sim2SimConfig,
-        tyro.conf.subcommand(
-            "sim2sim", description="the MuJoCo robot over iceoryx2, with the runtime started by --runtime"
-        ),
-    ]
-    | Annotated[
-        render.RenderArgs,
-        tyro.conf.subcommand(
-            "render", description="render a policy rollout (or zero actions) to MP4 or PNG frames"
-        ),
-    ]
-    | Annotated[
-        curves.CurvesConfig,
-        tyro.conf.subcommand("curves", description="plot training curves of one or more runs"),
-    ]
-    | Annotated[
-        pipeline.PipelineArgs,
-        tyro.conf.subcommand(
-            "pipeline", description="run (or continue) a pipeline config: experts to evaluation report"
-        ),
-    ]
+        "the MuJoCo robot over iceoryx2, with the runtime started by --runtime",
+    ),
+    ("render", render.RenderArgs, "render a policy rollout (or zero actions) to MP4 or PNG frames"),
+    ("curves", curves.CurvesConfig, "plot training curves of one or more runs"),
+    ("pipeline", pipeline.PipelineArgs, "run (or continue) a pipeline config: experts to evaluation report"),
+)
+
+#: The union tyro parses: one member per `SUBCOMMANDS` entry.
+Command = functools.reduce(
+    operator.or_,
+    (Annotated[cls, tyro.conf.subcommand(name, description=text)] for name, cls, text in SUBCOMMANDS),
 )
 
 #: The subcommands that are a module's own command, by config class: the handler runs it.

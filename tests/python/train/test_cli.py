@@ -54,24 +54,7 @@ def test_the_top_level_help_says_what_each_subcommand_does(capsys: pytest.Captur
     assert "plot training curves" in listing
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "train-expert",
-        "collect",
-        "train-prior",
-        "train-policy",
-        "export",
-        "retarget",
-        "collect-motions",
-        "eval",
-        "eval-walking",
-        "sim2sim",
-        "render",
-        "curves",
-        "pipeline",
-    ],
-)
+@pytest.mark.parametrize("name", [name for name, _, _ in cli.SUBCOMMANDS])
 def test_every_subcommand_prints_its_help(name: str, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as stop:
         cli.parse([name, "--help"])
