@@ -125,6 +125,7 @@ def test_the_stand_position_term_pays_the_drift_from_where_each_still_command_be
     g = torch.Generator().manual_seed(5)
     anchors: list[np.ndarray | None] = [None, None, None]
     checked = re_anchored = 0
+    lowest = 1.0  # the least a standing robot was paid: the kernel saw a drift, not only zeros
     for k in range(150):
         # Robot 0 stands throughout, robot 1 walks and then stands, robot 2 stands, turns, stands.
         moving = [False, k < 60, 50 <= k < 90]
@@ -145,10 +146,12 @@ def test_the_stand_position_term_pays_the_drift_from_where_each_still_command_be
             ]
             assert info["log"]["reward/stand_position"] == pytest.approx(env.dt * np.mean(paid), rel=1e-9)
             checked += 1
+            lowest = min([lowest] + [v for v, a in zip(paid, anchors, strict=True) if a is not None])
         for i in np.flatnonzero(done):
             anchors[i] = None  # a reset robot anchors again on its next step
     moved = np.linalg.norm(env.base_pos[0, :2].numpy() - anchors[0]) if anchors[0] is not None else 0.0
     assert checked > 100 and re_anchored >= 2, (checked, re_anchored)
+    assert lowest < 0.5, lowest
     assert moved > 0.0  # the random actions moved the standing robot off its anchor: the term was exercised
     env.close()
 
