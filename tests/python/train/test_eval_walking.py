@@ -34,7 +34,13 @@ def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     stiffen_legs(env.robot)
     env.domain_rand.enabled = False
     cfg = WalkingEvalConfig(
-        policy=Path("unused.pt"), trials=2, duration=3.0, settle=1.0, stand_window=3.0, env=env
+        policy=Path("unused.pt"),
+        trials=2,
+        duration=3.0,
+        settle=1.0,
+        stand_window=3.0,
+        env=env,
+        env_from_run=False,
     )
     results = evaluate(cfg, zero_policy)
     assert set(results) == set(COMMANDS)
@@ -55,7 +61,9 @@ def test_trials_start_mid_grid_with_room_for_the_whole_trial_either_way(duration
     """The trials' flat grid (the Rust terrain's bounds) leaves every command's whole trial,
     backward included, inside the terrain margin from the start in its middle; a grid with a
     tile that is not flat is refused."""
-    cfg = WalkingEvalConfig(policy=Path("unused.pt"), trials=1, duration=duration, env=EnvConfig())
+    cfg = WalkingEvalConfig(
+        policy=Path("unused.pt"), trials=1, duration=duration, env=EnvConfig(), env_from_run=False
+    )
     env_cfg = env_config(cfg)
     env_cfg.num_envs = 1
     env = KuavoEnv(env_cfg)
@@ -87,7 +95,13 @@ def test_single_support_counts_a_lifted_foot() -> None:
         return torch.from_numpy(np.tile(lift, (proprio.shape[0], 1))).float()
 
     cfg = WalkingEvalConfig(
-        policy=Path("unused.pt"), trials=1, duration=1.5, settle=0.5, stand_window=1.5, env=env
+        policy=Path("unused.pt"),
+        trials=1,
+        duration=1.5,
+        settle=0.5,
+        stand_window=1.5,
+        env=env,
+        env_from_run=False,
     )
     results = evaluate(cfg, one_leg)
     assert all(r.single_support > 0.5 for r in results.values()), {
@@ -136,13 +150,18 @@ def test_an_exported_policy_brings_its_gait_clock(tmp_path: Path) -> None:
     assert env_config(WalkingEvalConfig(policy=policy, trials=2)).gait_period_steps == 40
 
 
-def test_a_manifest_from_another_version_is_refused_with_the_way_out(tmp_path: Path) -> None:
+def test_a_missing_or_foreign_manifest_is_refused_with_the_way_out(tmp_path: Path) -> None:
     checkpoint = _run_dir(tmp_path, {"num_envs": 8, "retired_field": 1})
     with pytest.raises(RunManifestError, match="retired_field.*--no-env-from-run"):
         env_config(WalkingEvalConfig(policy=checkpoint))
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(RunManifestError, match="no readable environment config"):
         run_env_config(checkpoint)
+    (tmp_path / "manifest.json").unlink()
+    with pytest.raises(RunManifestError, match="no manifest.json beside it.*--no-env-from-run"):
+        env_config(WalkingEvalConfig(policy=checkpoint))
+    alone = env_config(WalkingEvalConfig(policy=checkpoint, trials=2, env_from_run=False))
+    assert alone.num_envs == 2 * len(COMMANDS), "the explicit environment still applies"
 
 
 def test_an_assisted_evaluation_records_its_level_and_gives_no_milestone_verdict(
@@ -236,6 +255,7 @@ def test_a_privileged_evaluation_feeds_the_environment_s_privileged_observations
         settle=0.1,
         stand_window=0.5,
         env=env,
+        env_from_run=False,
         privileged=True,
     )
     evaluate(cfg, Recording(torch.nn.Identity()))

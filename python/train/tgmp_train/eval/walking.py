@@ -83,7 +83,8 @@ class WalkingEvalConfig:
     env_from_run: bool = True
     """Start from the environment of the run that wrote ``policy`` (the ``manifest.json`` beside a
     checkpoint: its gains, action scale, terminations and randomisation), so the policy meets the
-    robot it was trained on; ``env`` below applies with ``--no-env-from-run`` or without a manifest."""
+    robot it was trained on (a checkpoint without one is refused); ``env`` below applies with
+    ``--no-env-from-run`` and for an ONNX policy."""
     env: EnvConfig = field(default_factory=lambda: EnvConfig(num_envs=64))
     """Environment (its terrain becomes flat, its pushes off, its episode the trial duration)."""
 
@@ -108,20 +109,29 @@ class CommandResult:
 
 
 class RunManifestError(ValueError):
-    """The ``manifest.json`` beside a checkpoint holds no environment this version can build."""
+    """A checkpoint's training environment cannot be read: no ``manifest.json`` beside it, or one
+    whose environment this version cannot build."""
 
 
 def run_env_config(policy: Path) -> EnvConfig | None:
     """The environment config of the run that wrote a checkpoint, from the ``manifest.json`` beside
-    it; None when there is none (an ONNX file, a checkpoint copied alone).
+    it; None for an ONNX file (its contract carries what the runtime needs).
 
     Raises:
-        RunManifestError: The manifest is not JSON or its environment has keys this version lacks
-            (an older run: evaluate it with ``--no-env-from-run`` and explicit ``--env.*`` flags).
+        RunManifestError: A checkpoint has no manifest beside it (copied alone: its gains, action
+            scale and terminations are unknown, and the default environment would give figures
+            of another robot), or the manifest is not JSON, or its environment has keys this
+            version lacks (an older run). Either way: evaluate it with ``--no-env-from-run`` and
+            the run's settings as explicit ``--env.*`` flags.
     """
-    manifest = policy.parent / "manifest.json"
-    if policy.suffix == ".onnx" or not manifest.is_file():
+    if policy.suffix == ".onnx":
         return None
+    manifest = policy.parent / "manifest.json"
+    if not manifest.is_file():
+        raise RunManifestError(
+            f"{policy}: no manifest.json beside it, so the environment it was trained in is unknown; "
+            "evaluate with --no-env-from-run and the run's settings as --env.* flags"
+        )
     try:
         env = json.loads(manifest.read_text())["config"]["env"]
         return EnvConfig.from_dict(env)
