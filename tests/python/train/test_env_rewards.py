@@ -171,6 +171,8 @@ EXPECTED_ROBOT0 = {
     "stand_still": 0.0,
     # robot 0 is commanded to move: no stand to hold
     "stand_position": 0.0,
+    # robot 0 is commanded to move: no stand to pay
+    "stand_velocity": 0.0,
 }
 
 
@@ -294,6 +296,20 @@ def test_stand_position_pays_a_stand_for_staying_where_it_began() -> None:
     assert float(REWARD_TERMS["stand_position"](drifted, cfg)[1]) == pytest.approx(math.exp(-1.0), rel=1e-12)
     with pytest.raises(ValueError, match="stand_offset"):
         REWARD_TERMS["stand_position"](dataclasses.replace(s, stand_offset=None), cfg)
+
+
+def test_stand_velocity_pays_a_stand_that_does_not_creep() -> None:
+    s = constructed_state()
+    cfg = dataclasses.replace(CFG, stand_velocity_sigma=0.0025)
+    assert float(REWARD_TERMS["stand_velocity"](s, cfg)[1]) == 1.0
+    creep = torch.tensor([[0.95, -0.15], [0.03, -0.04]], dtype=torch.float64)
+    crept = dataclasses.replace(s, mean_lin_vel=creep)
+    # a 5 cm/s mean creep, sigma (5 cm/s)^2
+    assert float(REWARD_TERMS["stand_velocity"](crept, cfg)[1]) == pytest.approx(math.exp(-1.0), rel=1e-12)
+    turn = dataclasses.replace(s, command=torch.tensor([[0.0, 0.0, 0.5]] * 2, dtype=torch.float64))
+    assert float(REWARD_TERMS["stand_velocity"](turn, cfg)[1]) == 0.0, "a turn on the spot is no stand"
+    with pytest.raises(ValueError, match="stand_velocity_sigma"):
+        dataclasses.replace(CFG, stand_velocity_sigma=0.0)
 
 
 def test_gait_terms_follow_the_clock_schedule() -> None:

@@ -396,6 +396,12 @@ class RewardTermWeights:
     command asks for no motion, with p_xy the base's planar position and p*_xy where it was on
     the first policy step of that command (`StepState.stand_offset`): what the walking
     milestone's stand measures, the drift from where the stand began (0 = off)."""
+    stand_velocity: float = term(0.0, "reg")
+    """Opt-in, not in the paper: exp(-|mean v_xy|^2 / `RewardConfig.stand_velocity_sigma`) while
+    the command asks for no motion, with mean v_xy the base's planar velocity averaged over the
+    last `RewardConfig.velocity_window` steps (`StepState.mean_lin_vel`): a stand that creeps a few
+    cm/s in one direction (what makes its drift, and what the tracking kernels' sigma hardly
+    sees) is paid less than one that stays (0 = off)."""
 
 
 @dataclass
@@ -412,6 +418,8 @@ class RewardConfig:
     """Denominator of the `lin_vel_tracking_mean` exponential, (m/s)^2."""
     stand_sigma: float = 0.01
     """Denominator of the `stand_position` exponential, m^2 (a 10 cm drift keeps exp(-1) of it)."""
+    stand_velocity_sigma: float = 0.0025
+    """Denominator of the `stand_velocity` exponential, (m/s)^2 (a 5 cm/s creep keeps exp(-1) of it)."""
     velocity_window: int = 40
     """Policy steps over which `lin_vel_tracking_mean` averages the planar base velocity (40: the
     walking recipes' gait period, one stride)."""
@@ -476,6 +484,10 @@ class RewardConfig:
             raise ValueError(f"RewardConfig.tracking_sigma_mean must be > 0, got {self.tracking_sigma_mean}")
         if not self.stand_sigma > 0.0:
             raise ValueError(f"RewardConfig.stand_sigma must be > 0 m^2, got {self.stand_sigma}")
+        if not self.stand_velocity_sigma > 0.0:
+            raise ValueError(
+                f"RewardConfig.stand_velocity_sigma must be > 0 (m/s)^2, got {self.stand_velocity_sigma}"
+            )
 
 
 @dataclass

@@ -424,6 +424,12 @@ def reward_stand_position(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     return torch.exp(-err / cfg.stand_sigma) * still_command(s.command, cfg)
 
 
+def reward_stand_velocity(s: StepState, cfg: RewardConfig) -> torch.Tensor:
+    """exp(-|mean v_xy|^2 / stand_velocity_sigma) * 1[still command] (`StepState.mean_lin_vel`)."""
+    err = torch.sum(s.mean_lin_vel**2, dim=1)
+    return torch.exp(-err / cfg.stand_velocity_sigma) * still_command(s.command, cfg)
+
+
 def reward_base_height(s: StepState, cfg: RewardConfig) -> torch.Tensor:
     """(h - base_height_target)^2 of the base's height above the terrain under it, m^2 (the
     error capped at 1 m, so a base above a gap costs a bounded amount)."""
@@ -462,6 +468,7 @@ REWARD_TERMS: dict[str, RewardFn] = {
     "feet_placement": reward_feet_placement,
     "stand_still": reward_stand_still,
     "stand_position": reward_stand_position,
+    "stand_velocity": reward_stand_velocity,
 }
 
 
