@@ -29,19 +29,19 @@ def zero_policy(proprio: torch.Tensor, height_scan: torch.Tensor) -> torch.Tenso
     return torch.zeros(proprio.shape[0], 26)
 
 
+def own_trials(env: EnvConfig, trials: int, duration: float, **settings) -> WalkingEvalConfig:
+    """Trials of a policy the test passes to `evaluate` in the test's own environment `env` (no
+    run, so no manifest to take one from); `settings` are further `WalkingEvalConfig` fields."""
+    return WalkingEvalConfig(
+        policy=Path("unused.pt"), trials=trials, duration=duration, env=env, env_from_run=False, **settings
+    )
+
+
 def test_a_standing_robot_passes_stand_and_fails_the_moving_commands() -> None:
     env = EnvConfig()
     stiffen_legs(env.robot)
     env.domain_rand.enabled = False
-    cfg = WalkingEvalConfig(
-        policy=Path("unused.pt"),
-        trials=2,
-        duration=3.0,
-        settle=1.0,
-        stand_window=3.0,
-        env=env,
-        env_from_run=False,
-    )
+    cfg = own_trials(env, 2, 3.0, settle=1.0, stand_window=3.0)
     results = evaluate(cfg, zero_policy)
     assert set(results) == set(COMMANDS)
     for name, r in results.items():
@@ -61,9 +61,7 @@ def test_trials_start_mid_grid_with_room_for_the_whole_trial_either_way(duration
     """The trials' flat grid (the Rust terrain's bounds) leaves every command's whole trial,
     backward included, inside the terrain margin from the start in its middle; a grid with a
     tile that is not flat is refused."""
-    cfg = WalkingEvalConfig(
-        policy=Path("unused.pt"), trials=1, duration=duration, env=EnvConfig(), env_from_run=False
-    )
+    cfg = own_trials(EnvConfig(), 1, duration)
     env_cfg = env_config(cfg)
     env_cfg.num_envs = 1
     env = KuavoEnv(env_cfg)
@@ -94,15 +92,7 @@ def test_single_support_counts_a_lifted_foot() -> None:
     def one_leg(proprio: torch.Tensor, scan: torch.Tensor) -> torch.Tensor:
         return torch.from_numpy(np.tile(lift, (proprio.shape[0], 1))).float()
 
-    cfg = WalkingEvalConfig(
-        policy=Path("unused.pt"),
-        trials=1,
-        duration=1.5,
-        settle=0.5,
-        stand_window=1.5,
-        env=env,
-        env_from_run=False,
-    )
+    cfg = own_trials(env, 1, 1.5, settle=0.5, stand_window=1.5)
     results = evaluate(cfg, one_leg)
     assert all(r.single_support > 0.5 for r in results.values()), {
         k: r.single_support for k, r in results.items()
@@ -248,16 +238,7 @@ def test_a_privileged_evaluation_feeds_the_environment_s_privileged_observations
     env = EnvConfig()
     stiffen_legs(env.robot)
     env.domain_rand.enabled = False
-    cfg = WalkingEvalConfig(
-        policy=Path("unused.pt"),
-        trials=1,
-        duration=0.5,
-        settle=0.1,
-        stand_window=0.5,
-        env=env,
-        env_from_run=False,
-        privileged=True,
-    )
+    cfg = own_trials(env, 1, 0.5, settle=0.1, stand_window=0.5, privileged=True)
     evaluate(cfg, Recording(torch.nn.Identity()))
     assert len(seen) == 25 and all(p.shape == (len(COMMANDS), PRIVILEGED_DIM) for p in seen)
     # Standing robots: the base velocity (the first privileged term, m/s) is small but measured.
